@@ -1,0 +1,1 @@
+"""The ``egsm`` QGIS Processing provider: one thin algorithm per ``alg_*.py`` over ``egsm.core``."""
