@@ -2,7 +2,8 @@
 
 Public API (the facade; names are stable):
 
-- :class:`RPCModel` — read/validate/write RPC00B, ``project`` / ``localize`` (GDAL pixel convention).
+- :class:`RPCModel` — read/validate/write RPC00B, ``project`` / ``localize`` (GDAL pixel
+  convention).
 - :class:`DemHeightSource`, :class:`ConstantHeight` — height sources with a declared vertical datum.
 - :func:`rpc_footprints` — image footprints and RPC summaries.
 

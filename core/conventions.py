@@ -14,7 +14,8 @@ Raw RPC offsets
 
 Ground
     ``(lon, lat, h)``: WGS84 degrees and **ellipsoidal** metres (EPSG:4979). Geoid heights are
-    converted once, where a DEM or a GCP enters (see :mod:`egsm.core.dem`). ECEF is EPSG:4978, metres.
+    converted once, where a DEM or a GCP enters (see :mod:`egsm.core.dem`).
+    ECEF is EPSG:4978, metres.
 """
 
 from __future__ import annotations

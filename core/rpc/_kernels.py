@@ -140,7 +140,8 @@ if njit is not None:
                         y += dy
                         ok = True
                         break
-                    for _bt in range(30):
+                    # (skipped in the quadratic regime, where a full step always improves)
+                    for _bt in range(30 if step > 1e-4 else 0):
                         e0, e1, e2, e3 = _terms_eval(c, x + damp * dx, y + damp * dy, zi)
                         tl = lt - e0 / e1
                         ts = st - e2 / e3

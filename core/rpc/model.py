@@ -2,13 +2,15 @@
 
 Conventions (see :mod:`egsm.core.conventions`):
 
-- ``project(lon, lat, h) -> (sample, line)`` and ``localize(sample, line, h) -> (lon, lat)`` use GDAL
-  pixel coordinates, (0, 0) = top-left corner of the top-left pixel. The raw polynomial value (0-based
-  pixel centre, as in GDAL's ``RPC`` metadata domain) is shifted by +0.5, exactly as GDAL's RPC
-  transformer does.
-- Ground: WGS84 longitude/latitude in degrees, **ellipsoidal** height in metres. ``h`` may be a number,
+- ``project(lon, lat, h) -> (sample, line)`` and ``localize(sample, line, h) -> (lon, lat)`` use
+  GDAL pixel coordinates, (0, 0) = top-left corner of the top-left pixel. The raw polynomial value
+  (0-based pixel centre, as in GDAL's ``RPC`` metadata domain) is shifted by +0.5, exactly as
+  GDAL's RPC transformer does.
+- Ground: WGS84 longitude/latitude in degrees, **ellipsoidal** height in metres. ``h`` may be a
+  number,
   an array broadcastable with the other coordinates, or a height source (an object with
-  ``heights(lon, lat) -> ndarray``, e.g. :class:`egsm.core.dem.DemHeightSource`): ``project`` then takes
+  ``heights(lon, lat) -> ndarray``, e.g. :class:`egsm.core.dem.DemHeightSource`): ``project`` then
+  takes
   the height at the ground point and ``localize`` intersects the line of sight with the surface.
 - Term order of the 20 cubic terms is RPC00B's (as GDAL's ``RPCComputeTerms``), with
   ``L`` = normalised longitude, ``P`` = normalised latitude, ``H`` = normalised height:
@@ -27,8 +29,8 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ..conventions import RPC_PIXEL_SHIFT
-from ._kernels import kernels
 from ..errors import ConvergenceError, EgsmWarning, InputError, RPCFormatError
+from ._kernels import kernels
 
 #: GDAL RPC metadata keys of the ten normalisation parameters, in a fixed order.
 OFFSET_SCALE_KEYS = (
@@ -44,7 +46,7 @@ _CHUNK = 1 << 18
 
 @runtime_checkable
 class HeightSource(Protocol):
-    """Anything that gives WGS84 ellipsoidal heights (m) at WGS84 lon/lat (deg); NaN where unknown."""
+    """Anything giving WGS84 ellipsoidal heights (m) at WGS84 lon/lat (deg); NaN where unknown."""
 
     def heights(self, lon: np.ndarray, lat: np.ndarray) -> np.ndarray: ...
 
@@ -262,7 +264,7 @@ class RPCModel:
         return md
 
     def write(self, path: str | os.PathLike, *, source_raster: str | None = None) -> None:
-        """Write the model: ``*_RPC.TXT``/``*.txt`` (GDAL RPC text), ``*.RPB``, or a ``.tif``/``.vrt``.
+        """Write the model as ``*_RPC.TXT``/``*.txt`` (GDAL text), ``*.RPB``, ``.tif`` or ``.vrt``.
 
         A ``.tif`` gets a size-only (or ``source_raster`` pixel) GeoTIFF with RPC tags; a ``.vrt``
         references ``source_raster``'s pixels. Writes atomically; never touches the source.
@@ -320,7 +322,7 @@ class RPCModel:
         return self.validity_box()[:4]
 
     def validity_box(self, margin: float = 1.0) -> tuple[float, float, float, float, float, float]:
-        """RPC normalisation box scaled by ``margin``: (s0, l0, s1, l1, h0, h1), GDAL pixels/metres."""
+        """RPC normalisation box times ``margin``: (s0, l0, s1, l1, h0, h1), GDAL px / metres."""
         ss, ls, hs = abs(self.samp_scale), abs(self.line_scale), abs(self.height_scale)
         sh = RPC_PIXEL_SHIFT
         return (
@@ -438,8 +440,24 @@ class RPCModel:
         (4, 20) matrix laid out like the forward coefficients (rows: x num, 1, y num, 1), so the
         same kernel evaluates it. Typical first-guess error ~1e-6 (normalised): 2 Newton steps.
         """
-        g = np.linspace(-1.2, 1.2, 11)
-        x, y, z = (a.ravel() for a in np.meshgrid(g, g, np.linspace(-1, 1, 5), indexing="ij"))
+        inv = self._fit_inverse_poly((-1.2, 1.2, -1.2, 1.2))
+        # refit over the ground region the image box actually covers (frame RPCs such as
+        # SkySat's have a 1-degree ground box around a few-km image)
+        u = np.linspace(-1.1, 1.1, 7)
+        lt, st, zt = (a.ravel() for a in np.meshgrid(u, u, np.linspace(-1, 1, 3), indexing="ij"))
+        g0 = inv[[0, 2]] @ rpc_terms(lt, st, zt)
+        x, y, ok, _ = self._newton(lt, st, zt, 1e-6 * abs(self.lon_scale), 30, start=(g0[0], g0[1]))
+        if ok.sum() >= 20:
+            x0, x1, y0, y1 = x[ok].min(), x[ok].max(), y[ok].min(), y[ok].max()
+            mx, my = 0.1 * (x1 - x0), 0.1 * (y1 - y0)
+            box = (max(x0 - mx, -1.2), min(x1 + mx, 1.2), max(y0 - my, -1.2), min(y1 + my, 1.2))
+            if box[1] > box[0] and box[3] > box[2]:
+                inv = self._fit_inverse_poly(box)
+        return inv
+
+    def _fit_inverse_poly(self, box: tuple[float, float, float, float]) -> np.ndarray:
+        gx, gy = np.linspace(box[0], box[1], 11), np.linspace(box[2], box[3], 11)
+        x, y, z = (a.ravel() for a in np.meshgrid(gx, gy, np.linspace(-1, 1, 5), indexing="ij"))
         ln, sn = self._eval_normalised(x, y, z)
         ok = np.isfinite(ln) & np.isfinite(sn)
         a = rpc_terms(ln[ok], sn[ok], z[ok]).T
@@ -477,7 +495,7 @@ class RPCModel:
 
     def _newton(self, ln_t, sn_t, z, tol, max_iter, start=None):
         """Damped, backtracking Newton from ``start`` (default: the inverse polynomial)."""
-        inv = self._inverse_poly
+        inv = self._inverse_poly if start is None else None
         # tolerance in normalised units from degrees
         tol_x, tol_y = tol / abs(self.lon_scale), tol / abs(self.lat_scale)
         k = kernels() if start is None else None

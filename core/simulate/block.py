@@ -56,9 +56,9 @@ from ..errors import EgsmError, InputError
 from ..feedback import Feedback, ensure_feedback
 from ..rpc.fit import FitReport
 from ..rpc.model import RPCModel
-from .render import Texture, render_image, render_orthophoto
+from .render import Texture, ortho_grid, render_image, render_orthophoto
 from .scenarios import _S_NOISE, _S_POINTS, _S_TEXTURE, Scenario, _rng, build_scenario
-from .terrain import dem_grid, write_terrain_dem
+from .terrain import write_terrain_dem
 from .truth import BLOCK_JSON, FORMAT_VERSION, TRUTH_DIR, Observations, Points, SimulatedBlock
 from .vendor import vendor_rpc
 
@@ -269,34 +269,26 @@ def _fmt(values: np.ndarray, spec: str) -> list[str]:
 
 
 def write_raster_with_rpc(
-    path: str, rpc_md: dict[str, str], width: int, height: int, array: np.ndarray | None = None
+    path: str, rpc: RPCModel, array: np.ndarray | None = None
 ) -> None:
-    """A GeoTIFF with the RPC in its RPC tags: size-only (sparse, all zero) or with ``array``.
+    """A GeoTIFF carrying ``rpc`` in its RPC tag: size-only (sparse) or with the ``array`` pixels
+    (uint8, rows x cols), through :func:`egsm.core.rpc.io.write_raster_with_rpc` (atomic)."""
+    from ..rpc import io as rpc_io
 
-    TODO(io): switch to ``egsm.core.rpc.io.write_raster_with_rpc`` once its API is settled.
-    """
-    tmp = _tmp_name(path) + ".tif"
-    opts = ["TILED=YES", "SPARSE_OK=TRUE", "COMPRESS=DEFLATE"]
+    w, h = rpc.raster_size()
+    if array is None:
+        rpc_io.write_raster_with_rpc(path, rpc.to_gdal_metadata(), width=w, height=h)
+        return
+    mem = f"/vsimem/egsm_render_{uuid.uuid4().hex}.tif"
     try:
-        drv = gdal.GetDriverByName("GTiff")
-        ds = drv.Create(tmp, int(width), int(height), 1, gdal.GDT_Byte, opts)
-        if ds is None:
-            raise EgsmError(f"cannot create {path}: {gdal.GetLastErrorMsg()}")
-        ok = ds.SetMetadata(dict(rpc_md), "RPC") == 0
-        if array is not None:
-            ok &= ds.GetRasterBand(1).WriteArray(np.asarray(array, np.uint8)) == 0
-        ds.FlushCache()
+        ds = gdal.GetDriverByName("GTiff").Create(mem, w, h, 1, gdal.GDT_Byte)
+        if ds is None or ds.GetRasterBand(1).WriteArray(np.asarray(array, np.uint8)) != 0:
+            raise EgsmError(f"cannot stage the pixels of {path}: {gdal.GetLastErrorMsg()}")
         ds = None
-        if not ok:
-            raise EgsmError(f"cannot write {path}: {gdal.GetLastErrorMsg()}")
-        for side in (tmp + ".aux.xml",):
-            with contextlib.suppress(OSError):
-                os.remove(side)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        raise
+        rpc_io.write_raster_with_rpc(path, rpc.to_gdal_metadata(), width=w, height=h,
+                                     source_raster=mem)
+    finally:
+        gdal.Unlink(mem)
 
 
 def _write_geotiff(path: str, array: np.ndarray, gt: Sequence[float], epsg: int) -> None:
@@ -388,8 +380,7 @@ def write_block(
         fb.check_cancel()
         rel = f"images/{im.image_id}.tif"
         arr = None if rendered is None else rendered.get(im.image_id)
-        write_raster_with_rpc(os.path.join(out, rel), block.vendor_rpc(im.image_id)
-                              .to_gdal_metadata(), im.width, im.height, arr)
+        write_raster_with_rpc(os.path.join(out, rel), block.vendor_rpc(im.image_id), arr)
         files[f"image:{im.image_id}"] = rel
         rows_img.append((im.image_id, rel, im.sensor))
         fb.set_progress(30.0 * (k + 1) / len(sc.images))
@@ -581,6 +572,12 @@ def simulate_block(
     if min(n_tie, n_gcp, n_check) < 0:
         raise InputError("n_tie, n_gcp and n_check must be >= 0.")
     do_render = sc.render if render is None else bool(render)
+    n_pix = sum(im.width * im.height for im in sc.images)
+    if do_render and n_pix > 64_000_000:
+        raise InputError(
+            f"render=True renders every pixel ({n_pix / 1e6:.0f} Mpx here, ~2 s per Mpx); it is "
+            "meant for small images: reduce width/lines or leave render off."
+        )
     timings["models"] = time.perf_counter() - t_start
     fb.set_progress(5)
     fb.check_cancel()
@@ -624,9 +621,9 @@ def simulate_block(
             sub = fb.scaled(40 + 40 * k / n, 40 + 40 * (k + 1) / n) if out_dir else fb.scaled(
                 40 + 60 * k / n, 40 + 60 * (k + 1) / n)
             rendered[im.image_id] = render_image(im.true_model, sc.terrain, tex, feedback=sub)
-        gsd_deg = min(im.true_model.ground_sample_distance() for im in sc.images) / 111_320.0
-        lon, lat, gt = dem_grid(sc.region, gsd_deg)
-        ortho = (render_orthophoto(sc.terrain, tex, gt, lon.shape), gt)
+        gsd = min(im.true_model.ground_sample_distance() for im in sc.images)
+        gt, shape = ortho_grid(sc.region, gsd)
+        ortho = (render_orthophoto(sc.terrain, tex, gt, shape), gt)
         timings["render"] = time.perf_counter() - t
         block.rendered = rendered
         block.orthophoto = ortho

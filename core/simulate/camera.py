@@ -137,14 +137,20 @@ class Camera:
         return np.clip(np.searchsorted(firsts, np.asarray(s, float), side="right") - 1,
                        0, len(self.segments) - 1)
 
-    def deformation(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(dx, dy) px at GDAL samples ``s``: shift of where detector ``s`` images."""
+    def deformation(
+        self, s: np.ndarray, segment: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(dx, dy) px at GDAL samples ``s``: shift of where detector ``s`` images.
+
+        ``segment``: optional segment index per sample (as returned by
+        :meth:`sample_from_image_y`), default the segment owning ``s``.
+        """
         s = np.asarray(s, float)
         dx = np.zeros(s.shape)
         dy = np.zeros(s.shape)
         if not self.deformed:
             return dx, dy
-        idx = self.segment_index(s)
+        idx = self.segment_index(s) if segment is None else np.asarray(segment)
         for k, seg in enumerate(self.segments):
             m = idx == k
             if np.any(m):
@@ -158,16 +164,20 @@ class Camera:
         return np.stack([-self.x0 + dx, s - self.y0 + dy, np.full(s.shape, -self.focal_length)],
                         axis=1)
 
-    def sample_from_image_y(self, y_img: np.ndarray) -> np.ndarray:
-        """GDAL sample ``s`` of the detector seeing image-plane coordinate ``y_img`` (px).
+    def sample_from_image_y(self, y_img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """GDAL sample ``s`` of the detector seeing image-plane coordinate ``y_img`` (px), and the
+        index of its segment.
 
         Solves ``s - y0 + dy(s) = y_img`` per segment (fixed point; ``|dy'|`` << 1) and picks the
-        owning segment as described in the module docstring.
+        owning segment as described in the module docstring. The segment index is returned
+        because ``s`` may land a rounding error outside its segment at a joint.
         """
         y_img = np.asarray(y_img, float)
         s_ideal = y_img + self.y0
+        if not self.deformed:
+            return s_ideal, self.segment_index(s_ideal)
         if not any(any(seg.dy) for seg in self.segments):
-            return s_ideal
+            return s_ideal, self.segment_index(s_ideal)
         nseg = len(self.segments)
         cand = np.empty((nseg,) + s_ideal.shape)
         dist = np.empty_like(cand)
@@ -183,7 +193,15 @@ class Camera:
         first_inside = np.argmax(inside, axis=0)
         nearest = np.argmin(dist, axis=0)
         pick = np.where(inside.any(axis=0), first_inside, nearest)
-        return np.take_along_axis(cand, pick[None], axis=0)[0]
+        s_out = np.take_along_axis(cand, pick[None], axis=0)[0]
+        # a solution a rounding error outside its own segment is put back inside it, so that the
+        # sample alone identifies the segment again (image -> ground uses segment_index(s))
+        d_out = np.take_along_axis(dist, pick[None], axis=0)[0]
+        lo = np.array([seg.first for seg in self.segments])[pick]
+        hi = np.nextafter(np.array([seg.last for seg in self.segments])[pick], -np.inf)
+        near = (d_out > 0) & (d_out < 1e-6)
+        s_out = np.where(near, np.clip(s_out, lo, hi), s_out)
+        return s_out, pick
 
     # -- serialisation ----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:

@@ -62,7 +62,7 @@ class Texture:
         tab = getattr(self, "_tab", None)
         if tab is None:
             rng = np.random.default_rng([int(self.seed), 7919])
-            tab = rng.random((self.octaves, _PERIOD * _PERIOD), dtype=np.float32).astype(float)
+            tab = rng.random((self.octaves, _PERIOD * _PERIOD), dtype=np.float32)
             object.__setattr__(self, "_tab", tab)
         return tab
 
@@ -82,21 +82,30 @@ class Texture:
         total = np.zeros(np.broadcast(x, y).shape)
         low = total
         amp, norm, norm_low = 1.0, 0.0, 1.0
+        mask = _PERIOD - 1
+        shift = _PERIOD.bit_length() - 1
         for k in range(self.octaves):
-            lam = self.coarsest / (2.0**k)
-            u, v = x / lam, y / lam
-            iu, iv = np.floor(u), np.floor(v)
-            fu, fv = _fade(u - iu), _fade(v - iv)
-            i0 = np.mod(iu, _PERIOD).astype(np.int64)
-            j0 = np.mod(iv, _PERIOD).astype(np.int64)
-            i1 = (i0 + 1) % _PERIOD
-            j1 = (j0 + 1) % _PERIOD
+            inv_lam = (2.0**k) / self.coarsest
+            u = x * inv_lam
+            v = y * inv_lam
+            iu = np.floor(u)
+            iv = np.floor(v)
+            fu = _fade(u - iu)
+            fv = _fade(v - iv)
+            i0 = iu.astype(np.int64) & mask  # two's complement: a true modulo for negatives
+            j0 = iv.astype(np.int64) & mask
+            i1 = (i0 + 1) & mask
+            j1 = (j0 + 1) & mask
+            i0 <<= shift
+            i1 <<= shift
             t = tab[k]
-            v00 = t.take(i0 * _PERIOD + j0)
-            v10 = t.take(i1 * _PERIOD + j0)
-            v01 = t.take(i0 * _PERIOD + j1)
-            v11 = t.take(i1 * _PERIOD + j1)
-            total += amp * ((v00 + (v10 - v00) * fu) * (1 - fv) + (v01 + (v11 - v01) * fu) * fv)
+            v00 = t.take(i0 | j0)
+            v10 = t.take(i1 | j0)
+            v01 = t.take(i0 | j1)
+            v11 = t.take(i1 | j1)
+            a = v00 + (v10 - v00) * fu
+            a += (v01 + (v11 - v01) * fu - a) * fv
+            total += amp * a
             norm += amp
             amp *= self.persistence
             if k == min(2, self.octaves - 1):
@@ -239,21 +248,47 @@ def render_orthophoto(
     geotransform: tuple[float, float, float, float, float, float],
     shape: tuple[int, int],
     crs: int | str = 4326,
+    *,
+    feedback: Feedback | None = None,
 ) -> np.ndarray:
     """Truth orthophoto ``uint8`` (rows, cols) on a grid: radiance at the pixel centres.
 
     ``geotransform``: GDAL (pixel-is-area), ``shape``: (rows, cols), ``crs``: the grid's CRS
-    (EPSG code or string; converted to WGS84 lon/lat with pyproj).
+    (EPSG code or string; converted to WGS84 lon/lat with pyproj). Computed in row blocks.
     """
+    fb = ensure_feedback(feedback)
     rows, cols = shape
     g = geotransform
-    jj, ii = np.meshgrid(np.arange(cols) + 0.5, np.arange(rows) + 0.5)
-    x = g[0] + jj * g[1] + ii * g[2]
-    y = g[3] + jj * g[4] + ii * g[5]
-    if crs in (4326, "EPSG:4326", 4979, "EPSG:4979"):
-        lon, lat = x, y
-    else:
-        lon, lat = transformer(crs, 4326).transform(x, y)
-        lon, lat = np.asarray(lon), np.asarray(lat)
-    val = texture.radiance(terrain, lon, lat)
-    return np.clip(np.rint(val), 0, 255).astype(np.uint8)
+    out = np.empty((rows, cols), np.uint8)
+    geographic = crs in (4326, "EPSG:4326", 4979, "EPSG:4979")
+    tr = None if geographic else transformer(crs, 4326)
+    step = max(1, (1 << 17) // max(cols, 1))
+    jj = np.arange(cols) + 0.5
+    for r0 in range(0, rows, step):
+        fb.check_cancel()
+        r1 = min(rows, r0 + step)
+        j2, i2 = np.meshgrid(jj, np.arange(r0, r1) + 0.5)
+        x = g[0] + j2 * g[1] + i2 * g[2]
+        y = g[3] + j2 * g[4] + i2 * g[5]
+        if tr is None:
+            lon, lat = x, y
+        else:
+            lon, lat = (np.asarray(v) for v in tr.transform(x, y))
+        val = texture.radiance(terrain, lon, lat)
+        out[r0:r1] = np.clip(np.rint(val), 0, 255).astype(np.uint8)
+        fb.set_progress(100.0 * r1 / rows)
+    return out
+
+
+def ortho_grid(
+    bounds: tuple[float, float, float, float], gsd_m: float
+) -> tuple[tuple[float, float, float, float, float, float], tuple[int, int]]:
+    """EPSG:4326 grid over ``bounds`` (min_lon, min_lat, max_lon, max_lat) with pixels of about
+    ``gsd_m`` metres in both directions: (geotransform, (rows, cols))."""
+    lo0, la0, lo1, la1 = bounds
+    lat_c = 0.5 * (la0 + la1)
+    dlat = gsd_m / 111_132.0
+    dlon = gsd_m / (111_320.0 * math.cos(math.radians(lat_c)))
+    cols = max(1, int(math.ceil((lo1 - lo0) / dlon)))
+    rows = max(1, int(math.ceil((la1 - la0) / dlat)))
+    return (lo0, dlon, 0.0, la1, 0.0, -dlat), (rows, cols)

@@ -60,9 +60,9 @@ _COMMON: dict[str, Any] = {
     "epoch_utc": "2022-03-01T03:00:00Z",
     "drift_arcsec_per_s": 0.3,  # 1-sigma linear attitude drift per axis
     "drift2_arcsec_per_s2": 0.05,  # 1-sigma quadratic drift per axis
-    "bias_position_m": 3.0,  # 1-sigma per axis and pass (orbital frame)
-    "bias_attitude_arcsec": 2.0,  # 1-sigma per axis and pass
-    "bias_attitude_image_arcsec": 0.5,  # extra 1-sigma per axis and image
+    "bias_position_m": 5.0,  # 1-sigma per axis and pass (orbital frame)
+    "bias_attitude_arcsec": 3.0,  # 1-sigma per axis and pass
+    "bias_attitude_image_arcsec": 1.0,  # extra 1-sigma per axis and image
     "j2_secular": True,
     "terrain_base_m": 300.0,
     "terrain_hills": 14,

@@ -228,8 +228,8 @@ class PushbroomModel:
 
     def _scan_residual(self, xyz: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         xi, yi = self._image_plane(xyz, line)
-        s = self.camera.sample_from_image_y(yi)
-        dx = self.camera.deformation(s)[0] if self.camera.deformed else 0.0
+        s, seg = self.camera.sample_from_image_y(yi)
+        dx = self.camera.deformation(s, seg)[0] if self.camera.deformed else 0.0
         return xi + self.camera.x0 - dx, s
 
     def project_ecef(
@@ -317,7 +317,12 @@ class PushbroomModel:
         """(origin, direction): projection centres (n, 3) ECEF m and unit ECEF look directions."""
         s, l_ = np.broadcast_arrays(np.asarray(sample, float), np.asarray(line, float))
         s, l_ = s.ravel(), l_.ravel()
-        c, r = self._pose(l_)
+        uniq, inv = np.unique(l_, return_inverse=True)
+        if uniq.size < 0.5 * l_.size:  # grids: one pose per distinct line
+            c, r = self._pose(uniq)
+            c, r = c[inv], r[inv]
+        else:
+            c, r = self._pose(l_)
         u = self.camera.look_vectors(s)
         d = np.einsum("nji,nj->ni", r, u)
         d /= np.linalg.norm(d, axis=1, keepdims=True)

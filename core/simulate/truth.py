@@ -173,6 +173,40 @@ class SimulatedBlock:
         except KeyError:
             raise KeyError(f"unknown image {image_id!r}; images: {self.image_ids}") from None
 
+    def passes(self) -> dict[str, list[str]]:
+        """Pass id -> image ids of that pass (one platform, one jitter, one line-time axis)."""
+        out: dict[str, list[str]] = {}
+        for im in self.scenario.images:
+            out.setdefault(im.true_model.pass_id, []).append(im.image_id)
+        return out
+
+    def truth_orthophoto(
+        self,
+        geotransform: tuple[float, float, float, float, float, float],
+        shape: tuple[int, int],
+        crs: int | str = 4326,
+    ) -> np.ndarray:
+        """The ground texture on any grid (uint8 rows x cols; GDAL geotransform, CRS): what a
+        perfect orthorectification of the rendered images gives (rendered scenarios)."""
+        from .block import texture_for
+        from .render import render_orthophoto
+
+        return render_orthophoto(self.terrain, texture_for(self.scenario), geotransform, shape,
+                                 crs)
+
+    def write(self, out_dir: str | os.PathLike[str], **kwargs: Any) -> dict[str, str]:
+        """Write the block in the exchange format (see :func:`egsm.core.simulate.write_block`);
+        sets ``block_dir`` and ``files`` and returns the files."""
+        from .block import write_block
+
+        kwargs.setdefault("rendered", self.rendered)
+        kwargs.setdefault("ortho", self.orthophoto)
+        kwargs.setdefault("geoid_dem", bool(self.options.get("geoid_dem", False)))
+        files = write_block(self, out_dir, **kwargs)
+        self.block_dir = os.fspath(out_dir)
+        self.files = files
+        return files
+
     @property
     def n_observations(self) -> int:
         """Number of rows of ``observations.csv``."""

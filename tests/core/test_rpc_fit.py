@@ -65,8 +65,11 @@ def test_fit_recovers_a_representable_rpc_exactly():
 
 def test_normalisation_follows_gdal_raw_pixel_convention():
     truth = _synthetic_rpc()
-    s, l_, hh = rpc_grid_points((0, 0, 3072, 4096), (0, 1000), (9, 9, 4))
-    lon, lat = truth.localize(s, l_, hh)
+    gx, gy, gz = rpc_grid_points((-0.9, -0.8, 0.9, 0.8), (-1.0, 1.0), (9, 9, 4))
+    lon = truth.lon_off + gx * truth.lon_scale
+    lat = truth.lat_off + gy * truth.lat_scale
+    hh = 500.0 + 500.0 * gz
+    s, l_ = truth.project(lon, lat, hh)
     fitted, _ = fit_rpc(lon, lat, hh, s, l_, width=3072, height=4096)
     assert fitted.samp_off == pytest.approx(3072 / 2 - 0.5)
     assert fitted.line_off == pytest.approx(4096 / 2 - 0.5)

@@ -3,8 +3,9 @@
 - forward (ground -> image) agrees with ``gdal.Transformer(..., ['METHOD=RPC'])`` to <= 1e-6 px
   over the whole validity box (normalised ground coordinates within +-1.1, all heights);
 - localization converges over the whole validity domain (the image of normalised ground
-  coordinates within +-1.1, all heights of the range): the point we return maps back, through GDAL's forward model, to
-  the input pixel within an error equivalent to <= 1e-9 degree on the ground.
+  coordinates within +-1.1, all heights of the range): the point we return maps back, through
+  GDAL's forward model, to the input pixel within an error
+  equivalent to <= 1e-9 degree on the ground.
 """
 
 from __future__ import annotations
@@ -285,7 +286,8 @@ class _Plane:
         self.a, self.b, self.c, self.lon0, self.lat0 = a, b, c, lon0, lat0
 
     def heights(self, lon, lat):
-        return self.a + self.b * (np.asarray(lon) - self.lon0) + self.c * (np.asarray(lat) - self.lat0)
+        dlon, dlat = np.asarray(lon) - self.lon0, np.asarray(lat) - self.lat0
+        return self.a + self.b * dlon + self.c * dlat
 
 
 def test_localize_on_surface_intersects_the_dem():
