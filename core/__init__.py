@@ -6,6 +6,9 @@ Public API (the facade; names are stable):
   convention).
 - :class:`DemHeightSource`, :class:`ConstantHeight` — height sources with a declared vertical datum.
 - :func:`rpc_footprints` — image footprints and RPC summaries.
+- :func:`simulate_block`, :func:`load_truth`, :class:`SimulatedBlock` — rigorous push-broom
+  simulator (known truth; the demo data and the test oracle).
+- :func:`fit_rpc`, :func:`fit_rpc_to_model` — RPC00B fitting (Tao & Hu 2001).
 
 Conventions: :mod:`egsm.core.conventions`. Errors: :mod:`egsm.core.errors`.
 """
@@ -33,4 +36,12 @@ def __getattr__(name: str):  # lazy facade entries (keep `import egsm.core` ligh
         from .footprint import rpc_footprints
 
         return rpc_footprints
+    if name in ("simulate_block", "load_truth", "SimulatedBlock"):
+        from . import simulate
+
+        return getattr(simulate, name)
+    if name in ("fit_rpc", "fit_rpc_to_model"):
+        from .rpc import fit
+
+        return getattr(fit, name)
     raise AttributeError(name)

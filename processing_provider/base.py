@@ -93,7 +93,8 @@ class EgsmAlgorithm(QgsProcessingAlgorithm):
         return self.tr(self._short_help)
 
     def helpUrl(self) -> str:  # noqa: N802
-        return f"{HOMEPAGE}#{self.name()}"
+        """The README section of the algorithm: heading ``### egsm:<name>`` (GitHub anchor)."""
+        return f"{HOMEPAGE}#egsm{self.name()}"
 
     def icon(self) -> QIcon:
         return QIcon(str(ICON_PATH))

@@ -8,9 +8,10 @@ from qgis.PyQt.QtGui import QIcon
 
 from ..egsm_plugin import ICON_PATH, plugin_version
 from .alg_rpcfootprint import RpcFootprintAlgorithm
+from .alg_simulateblock import SimulateBlockAlgorithm
 
 #: Every algorithm class of the provider (each file ``alg_*.py`` adds its class here).
-ALGORITHMS = (RpcFootprintAlgorithm,)
+ALGORITHMS = (RpcFootprintAlgorithm, SimulateBlockAlgorithm)
 
 
 class EgsmProvider(QgsProcessingProvider):

@@ -10,7 +10,8 @@ set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd -P)"
 VENV="$REPO/.venv"
 APT_PACKAGES=(qgis python3-qgis qgis-providers gdal-bin python3-gdal python3-numpy python3-scipy
-              python3-pyproj python3-matplotlib python3-venv xvfb proj-data)
+              python3-pyproj python3-matplotlib python3-venv xvfb proj-data proj-bin
+              python3-numba python3-defusedxml)
 
 say() { printf 'setup: %s\n' "$*"; }
 

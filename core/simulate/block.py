@@ -58,6 +58,7 @@ from ..rpc.fit import FitReport
 from ..rpc.model import RPCModel
 from .render import Texture, ortho_grid, render_image, render_orthophoto
 from .scenarios import _S_NOISE, _S_POINTS, _S_TEXTURE, Scenario, _rng, build_scenario
+from .sensor import PushbroomModel
 from .terrain import write_terrain_dem
 from .truth import BLOCK_JSON, FORMAT_VERSION, TRUTH_DIR, Observations, Points, SimulatedBlock
 from .vendor import vendor_rpc
@@ -317,7 +318,7 @@ def _write_geotiff(path: str, array: np.ndarray, gt: Sequence[float], epsg: int)
         raise
 
 
-def _orbit_csv(path: str, model) -> None:
+def _orbit_csv(path: str, model: PushbroomModel) -> None:
     lines = np.unique(np.r_[np.arange(0, model.height, 64), model.height].astype(float))
     p = model.position(lines)
     v = model.velocity(lines)
@@ -327,7 +328,7 @@ def _orbit_csv(path: str, model) -> None:
     _atomic_csv(path, ["line", "time_s", "x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s"], cols)
 
 
-def _attitude_csv(path: str, model) -> None:
+def _attitude_csv(path: str, model: PushbroomModel) -> None:
     lines = np.unique(np.r_[np.arange(0, model.height, 16), model.height].astype(float))
     t = model.line_time(lines)
     a = model.attitude.angles(t)

@@ -53,7 +53,7 @@ SCENARIO_TITLES = {
     "zy3": "ZY-3-like three-line camera, two overlapping strips (6 images)",
     "pleiades": "Pleiades-like agile tri-stereo (3 images)",
     "worldview2": "WorldView-2-like off-nadir stereo pair (2 images)",
-    "rendered_pair": "Small rendered stereo pair with pixels (2 images, GeoTIFF)",
+    "rendered_pair": "Small rendered stereo pair with pixels (2 images)",
 }
 
 _COMMON: dict[str, Any] = {
@@ -239,15 +239,18 @@ def _finish(
     images: list[SimImage],
     extras: Mapping[str, Any] | None = None,
 ) -> Scenario:
-    # region = union of the true footprints (+ 3 % margin), terrain bounds set to it
+    # region = union of the true footprints over the terrain's height span (+ 3 % margin);
+    # the terrain's area of interest is set to it
     lons, lats = [], []
+    relief = float(p.get("relief_m", 0.0))
     for im in images:
         m = im.true_model
         s = np.array([0, m.width, m.width, 0, m.width / 2], float)
         l_ = np.array([0, 0, m.height, m.height, m.height / 2], float)
-        lo, la = m.localize(s, l_, terrain.base)
-        lons.append(lo)
-        lats.append(la)
+        for hh in (terrain.base - 0.4 * relief, terrain.base + 1.2 * relief):
+            lo, la = m.localize(s, l_, hh)
+            lons.append(lo)
+            lats.append(la)
     lo = np.concatenate(lons)
     la = np.concatenate(lats)
     dlo, dla = 0.03 * (lo.max() - lo.min()), 0.03 * (la.max() - la.min())

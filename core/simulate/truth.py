@@ -31,7 +31,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -266,8 +265,6 @@ def load_truth(block_dir: str | os.PathLike[str]) -> SimulatedBlock:
     Raises:
         InputError: the folder has no ``truth/block.json`` or a file is unreadable.
     """
-    from .scenarios import Scenario, SimImage
-
     block_dir = os.fspath(block_dir)
     jpath = os.path.join(block_dir, TRUTH_DIR, BLOCK_JSON)
     try:
@@ -311,11 +308,3 @@ def load_truth(block_dir: str | os.PathLike[str]) -> SimulatedBlock:
     return SimulatedBlock(sc, rpcs, reports, points, obs, dict(meta.get("options", {})),
                           block_dir, files, dict(meta.get("timings_s", {})))
 
-
-def model_summary(model: PushbroomModel) -> Mapping[str, Any]:
-    """A few derived numbers of a model (GSD, duration) for reports."""
-    return {
-        "gsd_m": model.ground_sample_distance(),
-        "duration_s": model.height * model.dt,
-        "focal_length_px": model.focal_length,
-    }

@@ -302,3 +302,35 @@ def test_localize_on_surface_intersects_the_dem():
     s2, l2 = model.project(r.lon, r.lat, plane)  # project with the same height source
     np.testing.assert_allclose(s2, s, atol=1e-6)
     np.testing.assert_allclose(l2, line, atol=1e-6)
+
+
+def test_localize_on_a_geoid_dem_lands_on_ellipsoidal_surface(tmp_path):
+    """DEM-aware localization with a declared geoid datum: heights become H + N (EGM96)."""
+    from egsm.core.dem import DemHeightSource, geoid_undulation, write_dem_geotiff
+
+    model = RPCModel.from_gdal_metadata(_synthetic())
+    # geoid-height DEM covering the scene: H = 300 + 0.5 km^-1 ramp
+    lon0, lat0, step = 114.1, 30.4, 0.002
+    n = 200
+    jj, ii = np.meshgrid(np.arange(n), np.arange(n))
+    lon_c = lon0 + (jj + 0.5) * step
+    lat_c = lat0 - (ii + 0.5) * step
+    geoid_h = 300.0 + 2000.0 * (lon_c - 114.3) - 1000.0 * (lat_c - 30.2)
+    path = tmp_path / "dem_egm96.tif"
+    write_dem_geotiff(path, geoid_h.astype("float32"), (lon0, step, 0, lat0, 0, -step), 4326)
+    dem_geoid = DemHeightSource(path, "egm96")
+    dem_ellps = DemHeightSource(path, "ellipsoid")
+    s = np.linspace(1000, 11000, 50)
+    line = np.linspace(500, 9500, 50)
+    r_g = model.localize_full(s, line, dem_geoid)
+    r_e = model.localize_full(s, line, dem_ellps)
+    assert r_g.converged.all() and r_e.converged.all()
+    n_und = geoid_undulation(r_g.lon, r_g.lat, "egm96")
+    assert np.all(np.abs(n_und) > 1.0)  # the datum matters here (tens of metres)
+    h_geoid_at = 300.0 + 2000.0 * (r_g.lon - 114.3) - 1000.0 * (r_g.lat - 30.2)
+    np.testing.assert_allclose(r_g.h, h_geoid_at + n_und, atol=0.02)
+    # the two datums give different ground points: confusing them moves the point
+    assert np.max(np.abs(r_g.h - r_e.h)) > 1.0
+    s2, l2 = model.project(r_g.lon, r_g.lat, r_g.h)
+    np.testing.assert_allclose(s2, s, atol=1e-6)
+    np.testing.assert_allclose(l2, line, atol=1e-6)

@@ -8,6 +8,7 @@ import csv
 import time
 
 import numpy as np
+import pyproj
 import pytest
 from osgeo import gdal
 
@@ -275,6 +276,23 @@ def test_rendered_pair(tmp_path):
         cc = np.corrcoef(v_ortho, v_img)[0, 1]
         print(f"{im}: image vs truth orthophoto at the tie points: correlation {cc:.3f}")
         assert cc > 0.9
+    # the truth orthophoto on another grid (UTM 50N, 2 m): its pixel centres, brought to lon/lat
+    # by pyproj and projected through the true model, see the same radiance in the image
+    e0, n0 = pyproj.Transformer.from_crs(4326, 32650, always_xy=True).transform(
+        b.terrain.lon0, b.terrain.lat0)
+    gt_utm = (e0 - 200.0, 2.0, 0.0, n0 + 200.0, 0.0, -2.0)
+    utm = b.truth_orthophoto(gt_utm, (200, 200), "EPSG:32650").astype(float)
+    jj, ii = np.meshgrid(np.arange(0, 200, 7) + 0.5, np.arange(0, 200, 7) + 0.5)
+    lon, lat = pyproj.Transformer.from_crs(32650, 4326, always_xy=True).transform(
+        gt_utm[0] + 2.0 * jj, gt_utm[3] - 2.0 * ii)
+    m = b.true_model(b.image_ids[0])
+    s, l_ = m.project(lon, lat, b.terrain)
+    img = gdal.Open(b.files[f"image:{b.image_ids[0]}"]).ReadAsArray().astype(float)
+    ok = (s > 1) & (s < 399) & (l_ > 1) & (l_ < 399)
+    cc = np.corrcoef(utm[ii.astype(int), jj.astype(int)][ok],
+                     img[l_[ok].astype(int), s[ok].astype(int)])[0, 1]
+    print(f"UTM truth orthophoto vs image through the true model: correlation {cc:.3f}")
+    assert ok.sum() > 100 and cc > 0.9
 
 
 def test_bad_arguments_and_cancel():

@@ -24,12 +24,8 @@ ALG = "egsm:simulateblock"
 
 @pytest.fixture(scope="module")
 def alg_registered(provider):
-    """The algorithm, registered on the egsm provider if the provider does not list it (yet)."""
+    """The algorithm, as the egsm provider registers it."""
     registry = QgsApplication.processingRegistry()
-    if registry.algorithmById(ALG) is None:
-        from egsm.processing_provider.alg_simulateblock import SimulateBlockAlgorithm
-
-        assert provider.addAlgorithm(SimulateBlockAlgorithm())
     assert registry.algorithmById(ALG) is not None
     return ALG
 
@@ -79,6 +75,14 @@ def test_same_seed_same_files(processing, alg_registered, tmp_path):
     for name in ("observations.csv", "points.csv", "images.csv"):
         with open(os.path.join(outs[0], name)) as a, open(os.path.join(outs[1], name)) as b:
             assert a.read() == b.read(), name
+
+
+def test_scenario_enum_matches_the_core():
+    from egsm.core.simulate import SCENARIO_TITLES, SCENARIOS
+    from egsm.processing_provider import alg_simulateblock
+
+    assert alg_simulateblock.SCENARIOS == SCENARIOS
+    assert list(alg_simulateblock._TITLES) == [SCENARIO_TITLES[s] for s in SCENARIOS]
 
 
 def test_invalid_parameters(provider, alg_registered, tmp_path):

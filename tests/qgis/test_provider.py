@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 from qgis.core import (
@@ -29,6 +30,19 @@ def test_provider_has_algorithms(provider):
     assert "egsm:rpcfootprint" in ids
 
 
+REPO = Path(__file__).resolve().parents[2]
+
+
+def readme_anchors() -> set[str]:
+    """GitHub heading anchors of README.md (lowercase, punctuation dropped, spaces -> '-')."""
+    anchors = set()
+    for line in (REPO / "README.md").read_text(encoding="utf-8").splitlines():
+        if line.startswith("#"):
+            text = line.lstrip("#").strip().lower()
+            anchors.add(re.sub(r"[^\w\- ]", "", text).replace(" ", "-"))
+    return anchors
+
+
 def _algorithms():
     from egsm.processing_provider.provider import ALGORITHMS
 
@@ -43,7 +57,10 @@ def test_algorithm_compliance(provider, alg):
     assert registered.groupId() == "" or re.fullmatch(r"[a-z][a-z0-9]*", registered.groupId())
     assert registered.displayName().strip()
     assert len(registered.shortHelpString().strip()) > 40
-    assert registered.helpUrl() == f"https://github.com/egsm-project/egsm#{registered.name()}"
+    # helpUrl points to the algorithm's README section (### egsm:<name>)
+    base, _, anchor = registered.helpUrl().partition("#")
+    assert base == "https://github.com/egsm-project/egsm"
+    assert anchor in readme_anchors(), f"README has no section for #{anchor}"
     assert not registered.icon().pixmap(16, 16).isNull()
     assert not registered.flags() & QgsProcessingAlgorithm.FlagHideFromModeler
     assert not registered.flags() & QgsProcessingAlgorithm.FlagNotAvailableInStandaloneTool
