@@ -26,7 +26,7 @@ _PARALLEL = os.environ.get("EGSM_NUMBA_PARALLEL", "0") == "1"
 
 if njit is not None:
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def _terms_eval(c, x, y, z):
         xx = x * x
         yy = y * y
@@ -48,7 +48,7 @@ if njit is not None:
             a3 += c[3, k] * tk
         return a0, a1, a2, a3
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def _poly_d(c, r, x, y, z, xx, yy, zz, xy, xz, yz):
         """Value and d/dx, d/dy of RPC polynomial row ``r`` (explicit, unrolled)."""
         v = (c[r, 0] + c[r, 1] * x + c[r, 2] * y + c[r, 3] * z + c[r, 4] * xy + c[r, 5] * xz
@@ -64,7 +64,7 @@ if njit is not None:
               + 2.0 * c[r, 18] * yz)
         return v, dx, dy
 
-    @njit(cache=True, inline="always")
+    @njit(cache=True)
     def _terms_eval_d(c, x, y, z):
         xx = x * x
         yy = y * y
