@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 from osgeo import gdal
 
+from ..dem import write_dem_geotiff
 from ..errors import EgsmError, InputError
 from ..feedback import Feedback, ensure_feedback
 from ..rpc.fit import FitReport
@@ -292,32 +293,6 @@ def write_raster_with_rpc(
         gdal.Unlink(mem)
 
 
-def _write_geotiff(path: str, array: np.ndarray, gt: Sequence[float], epsg: int) -> None:
-    from osgeo import osr
-
-    tmp = _tmp_name(path) + ".tif"
-    try:
-        ds = gdal.GetDriverByName("GTiff").Create(
-            tmp, array.shape[1], array.shape[0], 1, gdal.GDT_Byte, ["TILED=YES", "COMPRESS=DEFLATE"]
-        )
-        if ds is None:
-            raise EgsmError(f"cannot create {path}: {gdal.GetLastErrorMsg()}")
-        srs = osr.SpatialReference()
-        srs.ImportFromEPSG(int(epsg))
-        ok = ds.SetGeoTransform(list(gt)) == 0
-        ok &= ds.SetProjection(srs.ExportToWkt()) == 0
-        ok &= ds.GetRasterBand(1).WriteArray(array) == 0
-        ds.FlushCache()
-        ds = None
-        if not ok:
-            raise EgsmError(f"cannot write {path}: {gdal.GetLastErrorMsg()}")
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        raise
-
-
 def _orbit_csv(path: str, model: PushbroomModel) -> None:
     lines = np.unique(np.r_[np.arange(0, model.height, 64), model.height].astype(float))
     p = model.position(lines)
@@ -449,7 +424,8 @@ def write_block(
         _orbit_csv(os.path.join(tdir, f"{im.image_id}_orbit.csv"), im.true_model)
         _attitude_csv(os.path.join(tdir, f"{im.image_id}_attitude.csv"), im.true_model)
     if ortho is not None:
-        _write_geotiff(os.path.join(tdir, "orthophoto.tif"), ortho[0], ortho[1], 4326)
+        write_dem_geotiff(os.path.join(tdir, "orthophoto.tif"),
+                          np.asarray(ortho[0], np.uint8), tuple(ortho[1]), 4326)
         files["orthophoto"] = f"{TRUTH_DIR}/orthophoto.tif"
     fb.set_progress(85)
     files["truth_json"] = f"{TRUTH_DIR}/{BLOCK_JSON}"
