@@ -40,7 +40,6 @@ import logging
 import math
 import os
 import threading
-import uuid
 import warnings
 from collections.abc import Iterator
 from typing import Protocol, runtime_checkable
@@ -51,6 +50,7 @@ from osgeo import gdal, gdal_array, osr
 from pyproj.transformer import TransformerGroup
 
 from .errors import DEMError, EgsmWarning
+from .fileio import temp_path
 from .geodesy import transformer
 
 __all__ = [
@@ -698,8 +698,7 @@ def write_dem_geotiff(
         gdal_type = None
     if gdal_type is None:
         raise DEMError(f"write_dem_geotiff({path}): unsupported dtype {arr.dtype}")
-    folder = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{uuid.uuid4().hex}.tmp.tif")
+    tmp = str(temp_path(path))
     wkt = None
     if epsg is not None:
         srs = osr.SpatialReference()

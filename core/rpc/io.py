@@ -43,13 +43,13 @@ import logging
 import math
 import os
 import re
-import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, RPCFormatError
+from ..fileio import TEMP_MARKER, atomic_write_text, temp_path
 from . import formats_dimap, formats_gdal, formats_misc
 from .formats_common import (
     COEFF_KEYS,
@@ -429,10 +429,6 @@ def _list(sources: list[RPCSource], limit: int = 12) -> str:
 # ====================================================================== writing
 
 
-def _tmp_name(path: Path) -> Path:
-    return path.with_name(f".{path.stem}.egsm-tmp-{uuid.uuid4().hex[:10]}{path.suffix}")
-
-
 def _prepare(path: str | os.PathLike, metadata: Mapping[str, Any]) -> tuple[Path, dict[str, str]]:
     p = Path(os.fspath(path))
     if p.is_dir():
@@ -443,17 +439,6 @@ def _prepare(path: str | os.PathLike, metadata: Mapping[str, Any]) -> tuple[Path
     md = _normalise(metadata, origin)
     validate_rpc_metadata(md, origin)
     return p, md
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = _tmp_name(path)
-    try:
-        with open(tmp, "w", encoding="ascii", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise InputError(f"{path}: cannot write ({exc}).") from exc
 
 
 def write_rpc_txt(path: str | os.PathLike, metadata: Mapping[str, Any]) -> None:
@@ -467,7 +452,7 @@ def write_rpc_txt(path: str | os.PathLike, metadata: Mapping[str, Any]) -> None:
     lines += [f"{k}: {md[k]}" for k in SCALAR_KEYS]
     for k in COEFF_KEYS:
         lines += [f"{k}_{i}: {c}" for i, c in enumerate(md[k].split(), 1)]
-    _atomic_write_text(p, "\n".join(lines) + "\n")
+    atomic_write_text(p, "\n".join(lines) + "\n", encoding="ascii")
 
 
 _RPB_NAMES = {
@@ -497,7 +482,7 @@ def write_rpb(path: str | os.PathLike, metadata: Mapping[str, Any]) -> None:
         lines += [f"\t\t\t{v}," for v in vals[:-1]]
         lines.append(f"\t\t\t{vals[-1]});")
     lines += ["END_GROUP = IMAGE", "END;"]
-    _atomic_write_text(p, "\n".join(lines) + "\n")
+    atomic_write_text(p, "\n".join(lines) + "\n", encoding="ascii")
 
 
 def write_raster_with_rpc(
@@ -536,7 +521,7 @@ def write_raster_with_rpc(
         src_path = Path(os.fspath(source_raster))
         if src_path.exists() and p.exists() and os.path.samefile(src_path, p):
             raise InputError(f"{p}: would overwrite its own source raster; choose another name.")
-    tmp = _tmp_name(p)
+    tmp = temp_path(p)
     try:
         with formats_gdal.gdal_errors() as msgs:
             try:
@@ -555,7 +540,7 @@ def write_raster_with_rpc(
 
 def _write_raster(gdal, tmp: Path, md: dict[str, str], width: int, height: int,
                   src_path: Path | None, drv_name: str, msgs: list[str]) -> None:
-    where = str(tmp).replace(".egsm-tmp-", "~")
+    where = str(tmp).replace(TEMP_MARKER, "~")
     if src_path is None:
         drv = gdal.GetDriverByName(drv_name)
         opts = ["SPARSE_OK=TRUE", "TILED=YES"] if drv_name == "GTiff" else []

@@ -39,7 +39,6 @@ Observations
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import math
@@ -55,6 +54,7 @@ from osgeo import gdal
 from ..dem import write_dem_geotiff
 from ..errors import EgsmError, InputError
 from ..feedback import Feedback, ensure_feedback
+from ..fileio import atomic_write_text
 from ..rpc.fit import FitReport
 from ..rpc.model import RPCModel
 from .render import Texture, ortho_grid, render_image, render_orthophoto
@@ -241,27 +241,10 @@ def generate_points(
 # ------------------------------------------------------------------------------------------------
 # files
 # ------------------------------------------------------------------------------------------------
-def _tmp_name(path: str) -> str:
-    folder, base = os.path.split(os.path.abspath(path))
-    return os.path.join(folder, f".{base}.{uuid.uuid4().hex}.tmp")
-
-
-def _atomic_text(path: str, text: str) -> None:
-    tmp = _tmp_name(path)
-    try:
-        with open(tmp, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        raise
-
-
 def _atomic_csv(path: str, header: Sequence[str], columns: Sequence[Iterable[str]]) -> None:
     lines = [",".join(header)]
     lines.extend(",".join(row) for row in zip(*columns, strict=True))
-    _atomic_text(path, "\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def _fmt(values: np.ndarray, spec: str) -> list[str]:
@@ -466,8 +449,9 @@ def write_block(
         "files": files,
         "timings_s": block.timings,
     }
-    _atomic_text(os.path.join(tdir, BLOCK_JSON), json.dumps(meta, indent=1))
-    _atomic_text(os.path.join(out, "README.txt"), _README.format(scenario=sc.name, seed=sc.seed))
+    atomic_write_text(os.path.join(tdir, BLOCK_JSON), json.dumps(meta, indent=1))
+    readme = _README.format(scenario=sc.name, seed=sc.seed)
+    atomic_write_text(os.path.join(out, "README.txt"), readme)
     fb.set_progress(100)
     return {k: os.path.join(out, v) for k, v in files.items()}
 

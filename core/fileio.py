@@ -1,0 +1,37 @@
+"""Atomic output files: write to a hidden temporary name in the target folder, then rename.
+
+One convention for every writer of the core (RPC text files, rasters, block CSV/JSON): a crash or
+a cancel never leaves a half-written output under the final name, and inputs are never touched.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from pathlib import Path
+
+from .errors import InputError
+
+#: Marker in temporary names (also used to hide them in GDAL messages).
+TEMP_MARKER = ".egsm-tmp-"
+
+
+def temp_path(path: str | os.PathLike) -> Path:
+    """A unique hidden temporary name beside ``path``, keeping its extension (GDAL drivers)."""
+    p = Path(os.fspath(path))
+    return p.with_name(f".{p.stem}{TEMP_MARKER}{uuid.uuid4().hex[:10]}{p.suffix}")
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, *, encoding: str = "utf-8") -> None:
+    """Write ``text`` to ``path`` atomically (``\\n`` line ends); InputError naming the file."""
+    p = Path(os.fspath(path))
+    tmp = temp_path(p)
+    try:
+        with open(tmp, "w", encoding=encoding, newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, p)
+    except BaseException as exc:
+        tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise InputError(f"{p}: cannot write ({exc}).") from exc
+        raise
