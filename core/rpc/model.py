@@ -7,11 +7,10 @@ Conventions (see :mod:`egsm.core.conventions`):
   (0-based pixel centre, as in GDAL's ``RPC`` metadata domain) is shifted by +0.5, exactly as
   GDAL's RPC transformer does.
 - Ground: WGS84 longitude/latitude in degrees, **ellipsoidal** height in metres. ``h`` may be a
-  number,
-  an array broadcastable with the other coordinates, or a height source (an object with
+  number, an array broadcastable with the other coordinates, or a height source (an object with
   ``heights(lon, lat) -> ndarray``, e.g. :class:`egsm.core.dem.DemHeightSource`): ``project`` then
-  takes
-  the height at the ground point and ``localize`` intersects the line of sight with the surface.
+  takes the height at the ground point and ``localize`` intersects the line of sight with the
+  surface.
 - Term order of the 20 cubic terms is RPC00B's (as GDAL's ``RPCComputeTerms``), with
   ``L`` = normalised longitude, ``P`` = normalised latitude, ``H`` = normalised height:
   ``1 L P H LP LH PH L² P² H² PLH L³ LP² LH² L²P P³ PH² L²H P²H H³``.

@@ -36,6 +36,42 @@ def processing(provider):
     return processing_module
 
 
+def run_in_task(alg_id: str, params: dict, timeout_s: float = 120.0) -> dict:
+    """Run ``alg_id`` the way the toolbox dialog does: QgsProcessingAlgRunnerTask on a worker
+    thread of the task manager, pumping the event loop until ``executed`` fires.
+
+    Returns ``{"ok": bool, "results": dict}`` (empty when the task did not finish in time).
+    """
+    import time
+
+    from qgis.core import (
+        QgsApplication,
+        QgsProcessingAlgRunnerTask,
+        QgsProcessingContext,
+        QgsProcessingFeedback,
+    )
+    from qgis.PyQt.QtCore import QCoreApplication
+
+    alg = QgsApplication.processingRegistry().createAlgorithmById(alg_id)
+    # context and feedback must outlive the task (qgis/QGIS#38583)
+    context, feedback = QgsProcessingContext(), QgsProcessingFeedback()
+    task = QgsProcessingAlgRunnerTask(alg, params, context, feedback)
+    done: dict = {}
+    task.executed.connect(lambda ok, res: done.update(ok=ok, results=res))
+    QgsApplication.taskManager().addTask(task)
+    deadline = time.monotonic() + timeout_s
+    while "ok" not in done and time.monotonic() < deadline:
+        QCoreApplication.processEvents()
+        time.sleep(0.01)
+    return done
+
+
+@pytest.fixture(scope="session")
+def task_runner():
+    """:func:`run_in_task`, for tests (conftest modules are not importable by name)."""
+    return run_in_task
+
+
 @pytest.fixture(scope="session")
 def rpc_data() -> Path:
     """Folder of real RPC files (``../shared/data/rpc``); skips when it is not there."""

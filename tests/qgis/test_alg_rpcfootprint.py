@@ -3,7 +3,6 @@ background-thread path (QgsProcessingAlgRunnerTask) and loading + styling of the
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +11,12 @@ import pytest
 from osgeo import gdal
 from qgis.core import (
     QgsApplication,
-    QgsProcessingAlgRunnerTask,
     QgsProcessingContext,
     QgsProcessingException,
     QgsProcessingFeedback,
     QgsProject,
     QgsVectorLayer,
 )
-from qgis.PyQt.QtCore import QCoreApplication
 
 ALOS_TIF = "alos_avnir2/gdal_autotest/IMG-md_alos.tif"
 WV3_RPB = "worldview3/gdal_autotest/md_dg.RPB"
@@ -200,20 +197,11 @@ def test_check_parameter_values_and_direct_run(provider, rpc_data, tmp_path):
     assert read_layer(results["OUTPUT"]).featureCount() == 1
 
 
-def test_background_task(provider, rpc_data, tmp_path):
+def test_background_task(provider, rpc_data, task_runner, tmp_path):
     """The toolbox dialog's path: processAlgorithm on a worker thread of the task manager."""
-    alg = QgsApplication.processingRegistry().createAlgorithmById("egsm:rpcfootprint")
-    context, feedback = QgsProcessingContext(), QgsProcessingFeedback()
     out = str(tmp_path / "fp.gpkg")
     params = {"INPUT": [str(rpc_data / ALOS_TIF)], "OUTPUT": out}
-    task = QgsProcessingAlgRunnerTask(alg, params, context, feedback)
-    done = {}
-    task.executed.connect(lambda ok, res: done.update(ok=ok, results=res))
-    QgsApplication.taskManager().addTask(task)
-    deadline = time.monotonic() + 60
-    while "ok" not in done and time.monotonic() < deadline:
-        QCoreApplication.processEvents()
-        time.sleep(0.01)
+    done = task_runner("egsm:rpcfootprint", params, timeout_s=60)
     assert done.get("ok") is True, done
     assert done["results"]["OUTPUT"] == out
     assert read_layer(out).featureCount() == 1

@@ -12,12 +12,10 @@ import pytest
 from osgeo import gdal
 from qgis.core import (
     QgsApplication,
-    QgsProcessingAlgRunnerTask,
     QgsProcessingContext,
     QgsProcessingException,
     QgsProcessingFeedback,
 )
-from qgis.PyQt.QtCore import QCoreApplication
 
 ALG = "egsm:simulateblock"
 
@@ -108,20 +106,11 @@ def test_cancel(provider, alg_registered, tmp_path):
              "OUTPUT_FOLDER": str(tmp_path / "c")}, context, feedback)
 
 
-def test_background_task(provider, alg_registered, tmp_path):
+def test_background_task(provider, alg_registered, task_runner, tmp_path):
     """The toolbox dialog's path: processAlgorithm on a worker thread of the task manager."""
-    alg = QgsApplication.processingRegistry().createAlgorithmById(ALG)
-    context, feedback = QgsProcessingContext(), QgsProcessingFeedback()
     out = str(tmp_path / "bg")
     params = {"SCENARIO": 1, "SEED": 1, "N_TIE": 100, "OUTPUT_FOLDER": out}
-    task = QgsProcessingAlgRunnerTask(alg, params, context, feedback)
-    done = {}
-    task.executed.connect(lambda ok, res: done.update(ok=ok, results=res))
-    QgsApplication.taskManager().addTask(task)
-    deadline = time.monotonic() + 120
-    while "ok" not in done and time.monotonic() < deadline:
-        QCoreApplication.processEvents()
-        time.sleep(0.01)
+    done = task_runner(ALG, params, timeout_s=120)
     assert done.get("ok") is True, done
     assert done["results"]["N_OBSERVATIONS"] >= 200
     ds = gdal.Open(os.path.join(out, "images", "PHR_1.tif"))
