@@ -25,5 +25,5 @@ def test_report_is_self_contained(tmp_path):
 
 
 def test_fmt():
-    assert fmt(1.23456789e-7) == "1.23e-07"
+    assert fmt(1.23456789e-7) == "1.235e-07"
     assert fmt(3) == "3" and fmt(True) == "yes" and fmt(None) == "\u2013"
