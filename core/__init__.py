@@ -9,6 +9,13 @@ Public API (the facade; names are stable):
 - :func:`simulate_block`, :func:`load_truth`, :class:`SimulatedBlock` — rigorous push-broom
   simulator (known truth; the demo data and the test oracle).
 - :func:`fit_rpc`, :func:`fit_rpc_to_model` — RPC00B fitting (Tao & Hu 2001).
+- :class:`EgsmModel`, :func:`recover_egsm`, :func:`load_sensor_model` — the equivalent
+  push-broom sensor model recovered from an RPC (seed Section IV).
+- :func:`adjust_block` — EGSM self-calibration / RFM affine block adjustment (seed Section V).
+- :func:`regenerate_rpc`, :class:`CorrectionGrid` — refined RPCs and correction grids.
+- :func:`orthorectify` — orthorectification through GDAL warp.
+- :func:`extract_tie_points` — RPC-guided pyramid matching.
+- :class:`HtmlReport` — self-contained HTML reports.
 
 Conventions: :mod:`egsm.core.conventions`. Errors: :mod:`egsm.core.errors`.
 """
@@ -44,4 +51,18 @@ def __getattr__(name: str):  # lazy facade entries (keep `import egsm.core` ligh
         from .rpc import fit
 
         return getattr(fit, name)
+    module = _LAZY.get(name)
+    if module is not None:
+        import importlib
+
+        return getattr(importlib.import_module(module, __name__), name)
     raise AttributeError(name)
+
+
+#: Facade names implemented in submodules imported on first use.
+_LAZY = {
+    "EgsmModel": ".egsm", "from_pushbroom": ".egsm", "load_sensor_model": ".egsm",
+    "recover_egsm": ".egsm.recover", "adjust_block": ".adjustment",
+    "regenerate_rpc": ".regen", "CorrectionGrid": ".regen", "orthorectify": ".ortho",
+    "extract_tie_points": ".matching", "HtmlReport": ".report",
+}
