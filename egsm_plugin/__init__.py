@@ -1,6 +1,7 @@
 """QGIS-side glue of egsm: plugin class, layer post-processors and small path helpers.
 
-Only :mod:`egsm.egsm_plugin.plugin` and :mod:`egsm.egsm_plugin.postprocessors` import ``qgis``;
+Only :mod:`egsm.egsm_plugin.plugin`, :mod:`egsm.egsm_plugin.postprocessors` and
+:mod:`egsm.egsm_plugin.project` import ``qgis``;
 this module itself is importable without QGIS (it only reads ``metadata.txt``).
 """
 
