@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ["bench_rpc"]
+BENCHES = ["bench_rpc", "bench_adjustment"]
 
 
 def _load(name: str):

@@ -1,0 +1,175 @@
+"""``egsm:blockadjustment``: EGSM self-calibration or RFM affine block adjustment of a block."""
+
+from __future__ import annotations
+
+import os
+
+from qgis.core import (
+    QgsProcessingException,
+    QgsProcessingOutputFile,
+    QgsProcessingOutputNumber,
+    QgsProcessingParameterBoolean,
+    QgsProcessingParameterDefinition,
+    QgsProcessingParameterEnum,
+    QgsProcessingParameterFile,
+    QgsProcessingParameterFolderDestination,
+    QgsProcessingParameterNumber,
+    QgsProcessingParameterString,
+)
+
+from .base import EgsmAlgorithm
+
+#: MODEL enum values in option order (core model names; API forever).
+MODELS = ("egsm", "rfm-affine")
+_MODEL_TITLES = ("EGSM self-calibration (position/attitude Chebyshev + CCD segment APs)",
+                 "RFM affine bias compensation (Grodecki & Dial)")
+AFFINE = ("full", "shift")
+PASS_SHARED = ("auto", True, False)
+
+
+class BlockAdjustmentAlgorithm(EgsmAlgorithm):
+    """Adjust a block folder (exchange format) and write models, residuals, points, report."""
+
+    BLOCK = "BLOCK"
+    MODEL = "MODEL"
+    AFFINE = "AFFINE"
+    ATTITUDE_ORDER = "ATTITUDE_ORDER"
+    CCD_SEGMENTS = "CCD_SEGMENTS"
+    PASS_SHARED = "PASS_SHARED"
+    CONTROL = "CONTROL"
+    USE_DEM = "USE_DEM"
+    ROBUST = "ROBUST"
+    OUTPUT_FOLDER = "OUTPUT_FOLDER"
+    REPORT = "REPORT"
+    SIGMA0 = "SIGMA0"
+    N_REJECTED = "N_REJECTED"
+    CHECK_RMSE_XY = "CHECK_RMSE_XY"
+    CHECK_RMSE_Z = "CHECK_RMSE_Z"
+    ITERATIONS = "ITERATIONS"
+
+    _name = "blockadjustment"
+    _display_name = "Block adjustment (EGSM self-calibration / RFM affine)"
+    _group = "Adjustment"
+    _group_id = "adjustment"
+    _tags = ("bundle", "block", "adjustment", "self-calibration", "rpc", "affine", "jitter",
+             "ccd", "tie points", "gcp", "egsm")
+    _short_help = (
+        "Adjusts a block of satellite images given in the egsm block exchange format (a folder "
+        "with images.csv, observations.csv, points.csv; see egsm:simulateblock).\n\n"
+        "Model: EGSM self-calibration (seed paper Section V: per image Chebyshev position "
+        "offsets and attitude deflections of the line, per sensor piecewise quadratic CCD "
+        "segment additional parameters, position/attitude coupling constraints, pseudo-"
+        "observations 20 m / 0.01 deg / 1 px) or the RFM affine baseline (image-space shift "
+        "or full affine per image). The EGSM of each image is read from "
+        "images/<image_id>_egsm.json when present, else recovered from the RPC.\n"
+        "Attitude order: 0 = adaptive (raised per image while its residuals along the line "
+        "show systematic error).\n"
+        "CCD segments: auto (the sensor model's segments), a count, or node positions in "
+        "pixels separated by commas; none = no additional parameters.\n"
+        "Pass-shared jitter: one jitter per pass on the pass time axis (images of a pass must "
+        "share the line-time axis).\n"
+        "Control point ids: comma-separated ids of points.csv used as GCPs (empty = every "
+        "point with role control); the other points of points.csv are check points.\n"
+        "Use the block DEM: constrain tie-point heights to dem.tif (sigma 5 m).\n"
+        "Outputs: adjusted models (<image_id>_egsm.json, or refined <image_id>_RPC.TXT for "
+        "RFM affine), residuals.csv, points.csv, adjustment.gpkg (points and residual "
+        "layers), report.html (check-point tables, residual plots, attitude curves)."
+    )
+
+    def initAlgorithm(self, config=None):  # noqa: N802
+        self.addParameter(QgsProcessingParameterFile(
+            self.BLOCK, self.tr("Block folder"), behavior=QgsProcessingParameterFile.Folder))
+        self.addParameter(QgsProcessingParameterEnum(
+            self.MODEL, self.tr("Model"), options=[self.tr(t) for t in _MODEL_TITLES],
+            defaultValue=0))
+        adv = []
+        adv.append(QgsProcessingParameterEnum(
+            self.AFFINE, self.tr("RFM affine parameters"), options=[self.tr("Full affine"),
+                                                                    self.tr("Shift only")],
+            defaultValue=0))
+        adv.append(QgsProcessingParameterNumber(
+            self.ATTITUDE_ORDER, self.tr("Attitude polynomial order (0 = adaptive)"),
+            type=QgsProcessingParameterNumber.Integer, defaultValue=0, minValue=0,
+            maxValue=20))
+        adv.append(QgsProcessingParameterString(
+            self.CCD_SEGMENTS, self.tr("CCD segments (auto, count, nodes px, none)"),
+            defaultValue="auto"))
+        adv.append(QgsProcessingParameterEnum(
+            self.PASS_SHARED, self.tr("Pass-shared jitter"),
+            options=[self.tr("Automatic"), self.tr("Yes"), self.tr("No")], defaultValue=2))
+        adv.append(QgsProcessingParameterString(
+            self.CONTROL, self.tr("Control point ids (empty = role control)"),
+            defaultValue="", optional=True))
+        adv.append(QgsProcessingParameterBoolean(
+            self.USE_DEM, self.tr("Use the block DEM as height control of tie points"),
+            defaultValue=False))
+        adv.append(QgsProcessingParameterBoolean(
+            self.ROBUST, self.tr("Reject gross errors"), defaultValue=True))
+        for p in adv:
+            p.setFlags(p.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+            self.addParameter(p)
+        self.addParameter(QgsProcessingParameterFolderDestination(
+            self.OUTPUT_FOLDER, self.tr("Output folder")))
+        self.addOutput(QgsProcessingOutputFile(self.REPORT, self.tr("HTML report")))
+        for key, text in ((self.SIGMA0, "A posteriori sigma0 (px)"),
+                          (self.N_REJECTED, "Rejected observations"),
+                          (self.CHECK_RMSE_XY, "Check-point RMSE XY (m)"),
+                          (self.CHECK_RMSE_Z, "Check-point RMSE Z (m)"),
+                          (self.ITERATIONS, "Iterations")):
+            self.addOutput(QgsProcessingOutputNumber(key, self.tr(text)))
+
+    def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
+        from ..core.adjustment import adjust_block
+
+        folder = self.parameterAsFile(parameters, self.BLOCK, context)
+        if not folder or not os.path.isdir(folder):
+            raise QgsProcessingException(self.tr("Block folder not found: {}").format(folder))
+        model = MODELS[self.parameterAsEnum(parameters, self.MODEL, context)]
+        affine = AFFINE[self.parameterAsEnum(parameters, self.AFFINE, context)]
+        order = self.parameterAsInt(parameters, self.ATTITUDE_ORDER, context)
+        ccd_txt = (self.parameterAsString(parameters, self.CCD_SEGMENTS, context) or "auto")
+        ccd_txt = ccd_txt.strip().lower()
+        try:
+            if ccd_txt in ("auto", "none"):
+                ccd = ccd_txt
+            elif "," in ccd_txt:
+                ccd = [float(v) for v in ccd_txt.split(",") if v.strip()]
+            else:
+                ccd = int(ccd_txt)
+        except ValueError as exc:
+            raise QgsProcessingException(self.tr(
+                "CCD segments must be auto, none, a count or comma-separated node positions "
+                "(px); got {!r}").format(ccd_txt)) from exc
+        pass_shared = PASS_SHARED[self.parameterAsEnum(parameters, self.PASS_SHARED, context)]
+        ctrl_txt = self.parameterAsString(parameters, self.CONTROL, context) or ""
+        control = [c.strip() for c in ctrl_txt.split(",") if c.strip()] or None
+        use_dem = self.parameterAsBool(parameters, self.USE_DEM, context)
+        robust = self.parameterAsBool(parameters, self.ROBUST, context)
+        out = self.parameterAsFileOutput(parameters, self.OUTPUT_FOLDER, context)
+        if not out:
+            raise QgsProcessingException(self.tr("No output folder given (OUTPUT_FOLDER)."))
+        os.makedirs(out, exist_ok=True)
+        feedback.pushInfo(self.tr("Adjusting {} with the {} model").format(folder, model))
+        res = self.run_core(
+            adjust_block, folder, model, control=control, affine=affine,
+            attitude_order=order or None, ccd_segments=ccd, pass_shared=pass_shared,
+            dem=True if use_dem else None, robust=robust,
+            feedback=self.core_feedback(feedback))
+        files = res.write(out)
+        s = res.summary()
+        for m in res.messages:
+            feedback.pushInfo(m)
+        feedback.pushInfo(self.tr(
+            "sigma0 {:.4f} px, {} iterations, {} rejected observations; check points: RMSE XY "
+            "{:.3f} m, Z {:.3f} m").format(res.sigma0, res.iterations, s["n_rejected"],
+                                          res.check_stats["XY"]["rmse"],
+                                          res.check_stats["Z"]["rmse"]))
+        return {
+            self.OUTPUT_FOLDER: out,
+            self.REPORT: files.get("report", ""),
+            self.SIGMA0: res.sigma0,
+            self.N_REJECTED: s["n_rejected"],
+            self.CHECK_RMSE_XY: res.check_stats["XY"]["rmse"],
+            self.CHECK_RMSE_Z: res.check_stats["Z"]["rmse"],
+            self.ITERATIONS: res.iterations,
+        }

@@ -1,0 +1,47 @@
+"""egsm:blockadjustment through Processing: outputs, files, numeric results, errors."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from qgis.core import QgsApplication, QgsProcessingException
+
+ALG = "egsm:blockadjustment"
+
+
+@pytest.fixture(scope="module")
+def block_dir(tmp_path_factory):
+    from egsm.core.egsm.model import from_pushbroom
+    from egsm.core.simulate import simulate_block
+
+    out = tmp_path_factory.mktemp("adj") / "block"
+    sim = simulate_block("zy3", out, seed=5, n_tie=600, n_gcp=8, n_check=8)
+    for iid in sim.image_ids:  # EGSMs of the vendor (nominal) models next to the rasters
+        from_pushbroom(sim.nominal_model(iid)).write_json(out / "images" / f"{iid}_egsm.json")
+    return str(out)
+
+
+def test_registered(provider):
+    assert QgsApplication.processingRegistry().algorithmById(ALG) is not None
+
+
+@pytest.mark.parametrize("model", [0, 1])
+def test_run_both_models(processing, provider, block_dir, tmp_path, model):
+    out = str(tmp_path / f"out{model}")
+    res = processing.run(ALG, {"BLOCK": block_dir, "MODEL": model, "ATTITUDE_ORDER": 4,
+                               "OUTPUT_FOLDER": out})
+    assert 0.2 < res["SIGMA0"] < (0.4 if model == 0 else 0.9)
+    assert res["CHECK_RMSE_XY"] > 0 and res["CHECK_RMSE_Z"] > 0
+    assert os.path.isfile(res["REPORT"])
+    for name in ("residuals.csv", "points.csv", "adjustment.gpkg"):
+        assert os.path.isfile(os.path.join(out, name))
+    suffix = "_egsm.json" if model == 0 else ("_RPC.TXT", "_rpc_affine.json")
+    files = os.listdir(out)
+    assert sum(f.endswith(suffix) for f in files) == 6
+
+
+def test_bad_ccd_segments(processing, provider, block_dir, tmp_path):
+    with pytest.raises(QgsProcessingException, match="CCD segments"):
+        processing.run(ALG, {"BLOCK": block_dir, "CCD_SEGMENTS": "three",
+                             "OUTPUT_FOLDER": str(tmp_path / "x")})
