@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ["bench_rpc", "bench_adjustment"]
+BENCHES = ["bench_rpc", "bench_adjustment", "bench_egsm"]
 
 
 def _load(name: str):
