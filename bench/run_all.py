@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ["bench_rpc", "bench_adjustment", "bench_egsm"]
+BENCHES = ["bench_rpc", "bench_adjustment", "bench_egsm", "bench_ortho"]
 
 
 def _load(name: str):

@@ -9,13 +9,17 @@ from qgis.PyQt.QtGui import QIcon
 from ..egsm_plugin import ICON_PATH, plugin_version
 from .alg_blockadjustment import BlockAdjustmentAlgorithm
 from .alg_buildproject import BuildProjectAlgorithm
+from .alg_correctimagepoints import CorrectImagePointsAlgorithm
+from .alg_orthorectify import OrthorectifyAlgorithm
 from .alg_recoversensormodel import RecoverSensorModelAlgorithm
+from .alg_regeneraterpc import RegenerateRpcAlgorithm
 from .alg_rpcfootprint import RpcFootprintAlgorithm
 from .alg_simulateblock import SimulateBlockAlgorithm
 
 #: Every algorithm class of the provider (each file ``alg_*.py`` adds its class here).
 ALGORITHMS = (RpcFootprintAlgorithm, SimulateBlockAlgorithm, BuildProjectAlgorithm,
-              BlockAdjustmentAlgorithm, RecoverSensorModelAlgorithm)
+              BlockAdjustmentAlgorithm, RecoverSensorModelAlgorithm, RegenerateRpcAlgorithm,
+              OrthorectifyAlgorithm, CorrectImagePointsAlgorithm)
 
 
 class EgsmProvider(QgsProcessingProvider):

@@ -400,15 +400,18 @@ class RPCModel:
             lon, lat = lon_a, lat_a
         s, l_ = self.project_raw(lon, lat, h)
         if self.correction_grid is not None:
-            ds, dl = self.correction_grid.correction(s, l_)
+            ds, dl = self.correction_grid.correction(s, l_, np.broadcast_to(
+                np.asarray(h, float), s.shape))
             s, l_ = s + ds, l_ + dl
         return s, l_
 
-    def _remove_grid(self, s: np.ndarray, l_: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Raw RPC image coordinate r with r + grid(r) = (s, l): fixed point (grid is smooth)."""
+    def _remove_grid(
+        self, s: np.ndarray, l_: np.ndarray, h: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Raw RPC image coordinate r with r + grid(r, h) = (s, l): fixed point (grid is smooth)."""
         rs, rl = s.copy(), l_.copy()
         for _ in range(8):
-            ds, dl = self.correction_grid.correction(rs, rl)
+            ds, dl = self.correction_grid.correction(rs, rl, h)
             ns, nl = s - ds, l_ - dl
             if np.nanmax(np.abs(ns - rs), initial=0) < 1e-9 and np.nanmax(
                 np.abs(nl - rl), initial=0
@@ -577,7 +580,7 @@ class RPCModel:
         shape = s.shape
         s, l_, hh = s.ravel(), l_.ravel(), hh.ravel()
         if self.correction_grid is not None:
-            s, l_ = self._remove_grid(s, l_)
+            s, l_ = self._remove_grid(s, l_, hh)
         ln_t = (l_ - RPC_PIXEL_SHIFT - self.line_off) / self.line_scale
         sn_t = (s - RPC_PIXEL_SHIFT - self.samp_off) / self.samp_scale
         z = (hh - self.height_off) / self.height_scale
