@@ -9,7 +9,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ["bench_rpc", "bench_adjustment", "bench_egsm", "bench_ortho"]
+BENCHES = ["bench_rpc", "bench_adjustment", "bench_egsm", "bench_ortho", "bench_matching",
+           "bench_realblocks"]
 
 
 def _load(name: str):

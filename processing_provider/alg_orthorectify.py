@@ -32,6 +32,7 @@ class OrthorectifyAlgorithm(EgsmAlgorithm):
     DEM_DATUM = "DEM_DATUM"
     CRS = "CRS"
     RESOLUTION = "RESOLUTION"
+    ALIGN_TO = "ALIGN_TO"
     RESAMPLING = "RESAMPLING"
     NODATA = "NODATA"
     OUTPUT = "OUTPUT"
@@ -74,6 +75,11 @@ class OrthorectifyAlgorithm(EgsmAlgorithm):
         self.addParameter(QgsProcessingParameterNumber(
             self.RESOLUTION, self.tr("Resolution (CRS units; 0 = image GSD)"),
             type=QgsProcessingParameterNumber.Double, defaultValue=0.0, minValue=0.0))
+        align = QgsProcessingParameterRasterLayer(
+            self.ALIGN_TO, self.tr("Output grid like this raster (CRS, extent, pixel size; "
+                                   "overrides CRS and resolution)"), optional=True)
+        align.setFlags(align.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+        self.addParameter(align)
         self.addParameter(QgsProcessingParameterEnum(
             self.RESAMPLING, self.tr("Resampling"), options=list(RESAMPLINGS), defaultValue=1))
         nd = QgsProcessingParameterNumber(self.NODATA, self.tr("Output nodata value"),
@@ -108,11 +114,23 @@ class OrthorectifyAlgorithm(EgsmAlgorithm):
         crs = self.parameterAsCrs(parameters, self.CRS, context)
         crs_wkt = crs.toWkt() if crs.isValid() else None
         res = self.parameterAsDouble(parameters, self.RESOLUTION, context) or None
+        bounds = None
+        like = (self.parameterAsRasterLayer(parameters, self.ALIGN_TO, context)
+                if parameters.get(self.ALIGN_TO) else None)
+        if like is not None:
+            if not like.crs().isValid():
+                raise QgsProcessingException(self.tr(
+                    "ALIGN_TO raster {} has no CRS; give a georeferenced raster.").format(
+                        like.source()))
+            crs_wkt = like.crs().toWkt()
+            ext = like.extent()
+            bounds = (ext.xMinimum(), ext.yMinimum(), ext.xMaximum(), ext.yMaximum())
+            res = (like.rasterUnitsPerPixelX(), like.rasterUnitsPerPixelY())
         out = self.parameterAsOutputLayer(parameters, self.OUTPUT, context)
         result = self.run_core(
             orthorectify, image, out, rpc=rpc, grid=grid, dem=dem,
             dem_datum=DEM_DATUMS[self.parameterAsEnum(parameters, self.DEM_DATUM, context)],
-            crs=crs_wkt, resolution=res,
+            crs=crs_wkt, resolution=res, bounds=bounds,
             resampling=RESAMPLINGS[self.parameterAsEnum(parameters, self.RESAMPLING, context)],
             nodata=self.parameterAsDouble(parameters, self.NODATA, context),
             feedback=self.core_feedback(feedback),

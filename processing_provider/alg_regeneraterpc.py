@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 from qgis.core import (
@@ -173,6 +174,11 @@ class RegenerateRpcAlgorithm(EgsmAlgorithm):
             feedback.pushInfo(f"{res.image_id}: {res.reason}")
             results.append(res)
         grids = [r.grid_path for r in results if r.grid_path]
+        # a machine-readable summary beside the files (reports and models read it)
+        from ..core.fileio import atomic_write_text
+
+        atomic_write_text(os.path.join(out, "regeneration.json"),
+                          json.dumps([r.to_dict() for r in results], indent=1, default=str))
         return {
             self.OUTPUT_FOLDER: out,
             self.RPC_FILE: results[0].rpc_path,

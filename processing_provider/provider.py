@@ -10,6 +10,7 @@ from ..egsm_plugin import ICON_PATH, plugin_version
 from .alg_blockadjustment import BlockAdjustmentAlgorithm
 from .alg_buildproject import BuildProjectAlgorithm
 from .alg_correctimagepoints import CorrectImagePointsAlgorithm
+from .alg_extracttiepoints import ExtractTiePointsAlgorithm
 from .alg_orthorectify import OrthorectifyAlgorithm
 from .alg_recoversensormodel import RecoverSensorModelAlgorithm
 from .alg_regeneraterpc import RegenerateRpcAlgorithm
@@ -19,7 +20,7 @@ from .alg_simulateblock import SimulateBlockAlgorithm
 #: Every algorithm class of the provider (each file ``alg_*.py`` adds its class here).
 ALGORITHMS = (RpcFootprintAlgorithm, SimulateBlockAlgorithm, BuildProjectAlgorithm,
               BlockAdjustmentAlgorithm, RecoverSensorModelAlgorithm, RegenerateRpcAlgorithm,
-              OrthorectifyAlgorithm, CorrectImagePointsAlgorithm)
+              OrthorectifyAlgorithm, CorrectImagePointsAlgorithm, ExtractTiePointsAlgorithm)
 
 
 class EgsmProvider(QgsProcessingProvider):
