@@ -64,5 +64,6 @@ _LAZY = {
     "EgsmModel": ".egsm", "from_pushbroom": ".egsm", "load_sensor_model": ".egsm",
     "recover_egsm": ".egsm.recover", "adjust_block": ".adjustment",
     "regenerate_rpc": ".regen", "CorrectionGrid": ".regen", "orthorectify": ".ortho",
-    "extract_tie_points": ".matching", "HtmlReport": ".report",
+    "extract_tie_points": ".matching", "TiePointResult": ".matching", "MatchOptions": ".matching",
+    "HtmlReport": ".report",
 }

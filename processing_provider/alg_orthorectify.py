@@ -28,6 +28,7 @@ class OrthorectifyAlgorithm(EgsmAlgorithm):
     INPUT = "INPUT"
     RPC = "RPC"
     GRID = "GRID"
+    REFINED_FOLDER = "REFINED_FOLDER"
     DEM = "DEM"
     DEM_DATUM = "DEM_DATUM"
     CRS = "CRS"
@@ -65,6 +66,10 @@ class OrthorectifyAlgorithm(EgsmAlgorithm):
         self.addParameter(QgsProcessingParameterFile(
             self.GRID, self.tr("Correction grid (optional)"), optional=True,
             extension="tif"))
+        self.addParameter(QgsProcessingParameterFile(
+            self.REFINED_FOLDER, self.tr("Or a folder with <image_id>_RPC.TXT [+ "
+                                         "<image_id>_grid.tif] (egsm:regeneraterpc output)"),
+            behavior=QgsProcessingParameterFile.Folder, optional=True))
         self.addParameter(QgsProcessingParameterRasterLayer(self.DEM, self.tr("DEM")))
         self.addParameter(QgsProcessingParameterEnum(
             self.DEM_DATUM, self.tr("DEM vertical datum"),
@@ -108,6 +113,17 @@ class OrthorectifyAlgorithm(EgsmAlgorithm):
         dem = dem_layer.source().split("|", 1)[0]
         rpc = self.parameterAsFile(parameters, self.RPC, context) or None
         grid = self.parameterAsFile(parameters, self.GRID, context) or None
+        folder = self.parameterAsFile(parameters, self.REFINED_FOLDER, context)
+        if folder and not rpc:
+            image_id = os.path.splitext(os.path.basename(image))[0]
+            rpc = os.path.join(folder, f"{image_id}_RPC.TXT")
+            if not os.path.exists(rpc):
+                raise QgsProcessingException(self.tr(
+                    "REFINED_FOLDER {} has no {}_RPC.TXT for image {}; run egsm:regeneraterpc "
+                    "for this image into that folder.").format(folder, image_id, image))
+            g = os.path.join(folder, f"{image_id}_grid.tif")
+            if not grid and os.path.exists(g):
+                grid = g
         for name, p in (("RPC", rpc), ("GRID", grid)):
             if p and not os.path.exists(p):
                 raise QgsProcessingException(self.tr("File not found: {} ({})").format(p, name))

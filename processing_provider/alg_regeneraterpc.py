@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 
@@ -13,6 +14,7 @@ from qgis.core import (
     QgsProcessingParameterBoolean,
     QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
+    QgsProcessingParameterFile,
     QgsProcessingParameterFolderDestination,
     QgsProcessingParameterMultipleLayers,
     QgsProcessingParameterNumber,
@@ -43,6 +45,7 @@ class RegenerateRpcAlgorithm(EgsmAlgorithm):
     """Regenerate refined RPCs (Tao & Hu 2001 terrain-independent fit) and correction grids."""
 
     INPUT = "INPUT"
+    INPUT_FOLDER = "INPUT_FOLDER"
     OUTPUT_FOLDER = "OUTPUT_FOLDER"
     HEIGHT_MIN = "HEIGHT_MIN"
     HEIGHT_MAX = "HEIGHT_MAX"
@@ -84,7 +87,11 @@ class RegenerateRpcAlgorithm(EgsmAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         self.addParameter(QgsProcessingParameterMultipleLayers(
             self.INPUT, self.tr("Sensor models (EGSM JSON) or RPC files / images"),
-            QgsProcessing.TypeFile))
+            QgsProcessing.TypeFile, optional=True))
+        self.addParameter(QgsProcessingParameterFile(
+            self.INPUT_FOLDER, self.tr("Or a folder of <image_id>_egsm.json models (e.g. the "
+                                       "block adjustment's output folder)"),
+            behavior=QgsProcessingParameterFile.Folder, optional=True))
         self.addParameter(QgsProcessingParameterFolderDestination(
             self.OUTPUT_FOLDER, self.tr("Output folder")))
         for key, label in ((self.HEIGHT_MIN, "Minimum height (ellipsoidal, m); empty = model's"),
@@ -136,8 +143,20 @@ class RegenerateRpcAlgorithm(EgsmAlgorithm):
 
         paths = [s.split("|", 1)[0] for s in
                  self.parameterAsFileList(parameters, self.INPUT, context) if s]
+        folder = self.parameterAsFile(parameters, self.INPUT_FOLDER, context)
+        if folder:
+            if not os.path.isdir(folder):
+                raise QgsProcessingException(self.tr("INPUT_FOLDER {} is not a folder.").format(
+                    folder))
+            found = sorted(glob.glob(os.path.join(folder, "*_egsm.json")))
+            if not found:
+                raise QgsProcessingException(self.tr(
+                    "INPUT_FOLDER {} holds no <image_id>_egsm.json model; give the output "
+                    "folder of egsm:blockadjustment or egsm:recoversensormodel.").format(folder))
+            paths += found
         if not paths:
-            raise QgsProcessingException(self.tr("No input model given (INPUT)."))
+            raise QgsProcessingException(self.tr(
+                "No input model given: set INPUT (files) or INPUT_FOLDER."))
         for p in paths:
             if not os.path.exists(p):
                 raise QgsProcessingException(self.tr("Input file not found: {} (INPUT)").format(p))
