@@ -64,6 +64,79 @@ def models(limit: int | None = None):
                 yield name, exc
 
 
+def vendor_row(rel: str, rpc, model) -> dict | None:
+    """EGSM vs vendor metadata (seed Fig. 7) when the file has an ephemeris, else None."""
+    from egsm.core.egsm.vendor_meta import (
+        compare_with_vendor,
+        find_vendor_metadata,
+        read_vendor_metadata,
+    )
+    from egsm.core.errors import EgsmError
+
+    path = find_vendor_metadata(getattr(rpc, "source", None))
+    if path is None:
+        return None
+    try:
+        c = compare_with_vendor(model, read_vendor_metadata(path), rpc)
+    except EgsmError as exc:
+        return {"file": rel, "error": str(exc)[:120]}
+    return {"file": rel, "kind": c.kind, "f_ppm": c.f_diff_ppm, "y0_px": c.y0_diff_px,
+            "along": c.position_rms_aca_m[0], "across": c.position_rms_aca_m[1],
+            "radial_mean": c.position_mean_aca_m[2], "radial": c.position_rms_aca_m[2],
+            "att": c.attitude_rms_arcsec, "vendor_rpc_m": c.vendor_vs_rpc_m,
+            "timing": "vendor" if c.timing.startswith("vendor") else "fitted"}
+
+
+#: Files with vendor ephemeris whose RPC VERIFY.tsv does not count (PHR system products):
+#: compared with the vendor metadata only, not in the level-1 statistics.
+VENDOR_ONLY = (
+    "pleiades/shareloc/dimap_v1_full_metadata/PHRDIMAP_P1BP--2017030824934340CP.XML",
+    "pleiades/shareloc/dimap_v1_full_metadata/PHRDIMAP_P1BP--2018122638935449CP.XML",
+)
+
+
+def vendor_only_rows() -> list[dict]:
+    from egsm.core.egsm.recover import recover_egsm
+    from egsm.core.errors import EgsmError
+    from egsm.core.rpc.model import RPCModel
+
+    out = []
+    for rel in VENDOR_ONLY:
+        if not (SHARED / rel).exists():
+            continue
+        try:
+            rpc = RPCModel.read(SHARED / rel)
+            r = vendor_row(rel, rpc, recover_egsm(rpc))
+        except EgsmError as exc:
+            r = {"file": rel, "error": str(exc)[:120]}
+        if r:
+            out.append(r)
+    return out
+
+
+def vendor_table(vrows: list[dict]) -> list[str]:
+    out = ["## EGSM vs vendor metadata (seed Fig. 7)", "",
+           "Position differences vendor - EGSM in the EGSM's orbital frame (RMS over 101 lines, "
+           "m); radial also as mean; attitude: RMS roll/pitch/yaw of the rotation between the "
+           "EGSM's and the vendor's lines of sight (arcsec, Maxar only); vendor-RPC: distance "
+           "of the vendor camera model's ground points from the RPC's (m). timing: vendor line "
+           "time, or fitted to the nearest orbit points.", "",
+           "| file | kind | df ppm | dy0 px | along m | across m | radial m (mean) | att r/p/y "
+           "arcsec | vendor-RPC m | timing |", "|" + "---|" * 10]
+    for r in vrows:
+        if "error" in r:
+            out.append(f"| {r['file']} | error: {r['error']} |" + " |" * 8)
+            continue
+        att = "/".join(_fmt(v, ".2f") for v in r["att"]) if any(
+            isinstance(v, float) and math.isfinite(v) for v in r["att"]) else ""
+        out.append(f"| {r['file']} | {r['kind']} | {_fmt(r['f_ppm'], '.0f')} | "
+                   f"{_fmt(r['y0_px'], '.1f')} | {_fmt(r['along'], '.2f')} | "
+                   f"{_fmt(r['across'], '.2f')} | {_fmt(r['radial'], '.1f')} "
+                   f"({_fmt(r['radial_mean'], '.1f')}) | {att} | "
+                   f"{_fmt(r['vendor_rpc_m'], '.1f')} | {r['timing']} |")
+    return out
+
+
 def run_one(rel: str, rpc) -> dict:
     from egsm.core.egsm.diagnostics import rpc_diagnostics
     from egsm.core.egsm.evaluate import evaluate_egsm
@@ -101,6 +174,10 @@ def run_one(rel: str, rpc) -> dict:
     t = time.perf_counter()
     st = evaluate_egsm(model, rpc)
     row["t_eval_s"] = time.perf_counter() - t
+    try:
+        row["vendor"] = vendor_row(rel, rpc, model)
+    except Exception as exc:  # noqa: BLE001 - a bug: reported, the run goes on
+        row["vendor"] = {"file": rel, "error": f"{type(exc).__name__}: {exc}"[:120]}
     row.update(rmse_l=st.rmse_line, rmse_s=st.rmse_sample,
                max_l=max(abs(st.min_line), abs(st.max_line)),
                max_s=max(abs(st.min_sample), abs(st.max_sample)), failed=st.n_failed,
@@ -168,6 +245,8 @@ def run(limit: int | None = None, tsv: str | None = None) -> str:
         warnings.simplefilter("ignore")
         for rel, rpc in models(limit):
             rows.append(run_one(rel, rpc))
+    vrows = [r.pop("vendor") for r in rows if r.get("vendor")]
+    vrows += vendor_only_rows()
     if tsv:
         keys = sorted({k for r in rows for k in r})
         with open(tsv, "w", newline="") as fh:
@@ -177,6 +256,8 @@ def run(limit: int | None = None, tsv: str | None = None) -> str:
     parts = ["## EGSM recovery from RPCs (Table III protocol, all real files)", ""]
     parts += summarise(rows)
     parts += ["", *table(rows), ""]
+    if vrows:
+        parts += [*vendor_table(vrows), ""]
     return "\n".join(parts)
 
 

@@ -32,6 +32,7 @@ class RecoverSensorModelAlgorithm(EgsmAlgorithm):
     ORBIT_ORDER = "ORBIT_ORDER"
     ATTITUDE_ORDER = "ATTITUDE_ORDER"
     CCD_DISTORTION = "CCD_DISTORTION"
+    LINE_DELAY = "LINE_DELAY"
     EVALUATE = "EVALUATE"
     OUTPUT_FOLDER = "OUTPUT_FOLDER"
     REPORT = "REPORT"
@@ -60,6 +61,10 @@ class RecoverSensorModelAlgorithm(EgsmAlgorithm):
         "warning.\n"
         "Orbit / attitude order: Chebyshev orders (attitude 0 = automatic).\n"
         "CCD distortion: estimate a quadratic bending of the CCD line (curved scan lines).\n"
+        "Line delay: estimate a per-detector line delay (the detectors of one image row are "
+        "acquired at slightly different times: staggered CCDs, or an RPC refined by an "
+        "image-space affine correction, whose rows' lines of sight do not meet). Automatic: "
+        "tried when the rows' rays miss by more than 1 m, kept when significant.\n"
         "Evaluate: the paper's Table III protocol (101 x 101 points x 3 heights: RMSE, min, max "
         "of line and sample differences EGSM - RPC, pixels).\n"
         "Outputs: <image_id>_egsm.json per image in the output folder (layout egsm-model/1), "
@@ -83,6 +88,11 @@ class RecoverSensorModelAlgorithm(EgsmAlgorithm):
             options=[self.tr("Automatic"), self.tr("Estimate"), self.tr("None")], defaultValue=0)
         ccd.setFlags(ccd.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
         self.addParameter(ccd)
+        delay = QgsProcessingParameterEnum(
+            self.LINE_DELAY, self.tr("Per-detector line delay"),
+            options=[self.tr("Automatic"), self.tr("Estimate"), self.tr("None")], defaultValue=0)
+        delay.setFlags(delay.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+        self.addParameter(delay)
         self.addParameter(QgsProcessingParameterBoolean(
             self.EVALUATE, self.tr("Evaluate (Table III protocol)"), defaultValue=True))
         self.addParameter(QgsProcessingParameterFolderDestination(
@@ -123,13 +133,14 @@ class RecoverSensorModelAlgorithm(EgsmAlgorithm):
         report = self.parameterAsFileOutput(parameters, self.REPORT, context) or None
         att = self.parameterAsInt(parameters, self.ATTITUDE_ORDER, context)
         ccd = CCD_OPTIONS[self.parameterAsEnum(parameters, self.CCD_DISTORTION, context)]
+        delay = CCD_OPTIONS[self.parameterAsEnum(parameters, self.LINE_DELAY, context)]
         feedback.pushInfo(self.tr("Recovering the EGSM of {} input(s) into {}").format(
             len(sources), out))
         res = self.run_core(
             recover_files, sources, out, report_path=report,
             evaluate=self.parameterAsBool(parameters, self.EVALUATE, context),
             orbit_order=self.parameterAsInt(parameters, self.ORBIT_ORDER, context),
-            attitude_order=att or None, ccd_distortion=ccd,
+            attitude_order=att or None, ccd_distortion=ccd, line_delay=delay,
             feedback=self.core_feedback(feedback),
         )
 

@@ -16,10 +16,12 @@ validity domain (its normalisation box):
 - **Centre travel ratio**: distance travelled by the intersected projection centres over the
   line domain divided by the ground distance of the line domain. A push-broom scan moves the
   centre (about 1.1 for a nadir scan, more for agile slow-down); a frame camera does not (~0).
+  Also measured across the mean line of sight only (linear trend of the centres over the
+  lines): robust to the depth scatter of the intersections of a noisy RPC.
 - **Crop refit**: the RPC's sample domain spans a tiny field of view (< 0.003 rad): the
   polynomial was refitted over a crop, so f and y0 recovered from it are meaningless.
 
-Classification (``Diagnostics.classification``): ``"frame"`` (centre travel ratio < 0.2),
+Classification (``Diagnostics.classification``): ``"frame"`` (either travel ratio < 0.2),
 ``"map-projected"`` (orthogonal axes within 0.05 deg, GSD ratio within 0.2 %, LOS miss > 1 m),
 ``"inconsistent"`` (LOS miss > 1 m or ray curvature > 0.02 px), else ``"pushbroom-l1"``.
 """
@@ -43,6 +45,8 @@ FRAME_TRAVEL_RATIO = 0.2
 ORTHO_ANGLE_DEG = 0.05
 GSD_RATIO_TOL = 2e-3
 CROP_FOV_RAD = 3e-3
+#: Extra lines / samples over a raster much smaller than the RPC's validity domain.
+_CROP_NODES = 9
 
 CLASSES = ("pushbroom-l1", "frame", "map-projected", "inconsistent")
 
@@ -68,6 +72,7 @@ class Diagnostics:
     crop_refit: bool
     classification: str
     notes: list[str] = field(default_factory=list)
+    centre_travel_perp_ratio: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict."""
@@ -76,6 +81,10 @@ class Diagnostics:
             if isinstance(v, float) and not math.isfinite(v):
                 d[k] = None
         return d
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 def _ecef(lon, lat, h) -> np.ndarray:
@@ -89,6 +98,13 @@ def analyse_rpc(
     s0, l0, s1, l1, h0, h1 = sampling_domain(rpc)
     lines = chebyshev_nodes(l0, l1, n_lines)
     samples = np.linspace(s0, s1, n_samples)
+    # a raster much smaller than the validity domain (a crop keeping the full scene's
+    # polynomial) gets its own nodes too, so the recovered model is also fitted where it is used
+    if rpc.width is not None and rpc.height is not None:
+        w, h = float(rpc.width), float(rpc.height)
+        if w < 0.5 * (s1 - s0) or h < 0.5 * (l1 - l0):
+            lines = np.unique(np.concatenate([lines, chebyshev_nodes(0.0, h, _CROP_NODES)]))
+            samples = np.unique(np.concatenate([samples, np.linspace(0.0, w, _CROP_NODES)]))
     heights = np.array([h0, 0.5 * (h0 + h1), h1])
     grid = sample_rays(rpc, lines, samples, heights)
     # scan lines with too few converged pixels are left out (corners of a skewed validity box)
@@ -125,7 +141,7 @@ def analyse_rpc(
     gsd = math.sqrt(gsd_s * gsd_l) if gsd_s > 0 and gsd_l > 0 else math.nan
 
     # centre travel vs ground travel over the line domain (centre sample, mid height)
-    jc = grid.samples.size // 2
+    jc = int(np.argmin(np.abs(grid.samples - 0.5 * (s0 + s1))))
     ground = mid[:, jc]
     ok = np.isfinite(ground).all(axis=1) & np.isfinite(centres).all(axis=1)
     if np.count_nonzero(ok) >= 2:
@@ -135,6 +151,18 @@ def analyse_rpc(
         travel_ratio = travel / gtravel if gtravel > 0 else math.nan
     else:
         travel_ratio = math.nan
+    # the same, perpendicular to the mean line of sight: the intersection depth is
+    # ill-conditioned (noisy RPCs scatter the centres along the rays), the along-track motion of
+    # a push-broom centre is across the rays (a linear trend over the lines)
+    travel_perp = math.nan
+    if np.count_nonzero(ok) >= 3 and math.isfinite(travel_ratio) and gtravel > 0:
+        los = _unit_rows(centres[ok] - ground[ok]).mean(axis=0)
+        los /= np.linalg.norm(los)
+        dc = centres[ok] - centres[ok].mean(axis=0)
+        perp = dc - np.outer(dc @ los, los)
+        uu = (grid.lines[ok] - grid.lines[ok].mean()) / max(np.ptp(grid.lines[ok]), 1e-9)
+        slope = (uu @ perp) / (uu @ uu)
+        travel_perp = float(np.linalg.norm(slope)) / gtravel
 
     dist = np.nanmedian(np.linalg.norm(mid - centres[:, None, :], axis=2))
     fov = (s1 - s0) * gsd / dist if math.isfinite(gsd) and dist > 0 else math.nan
@@ -152,6 +180,11 @@ def analyse_rpc(
         cls = "frame"
         notes.append(f"projection centres do not move along the image (travel ratio "
                      f"{travel_ratio:.3f} < {FRAME_TRAVEL_RATIO}): frame camera")
+    elif math.isfinite(travel_perp) and travel_perp < FRAME_TRAVEL_RATIO:
+        cls = "frame"
+        notes.append(f"projection centres do not move across the lines of sight (travel "
+                     f"ratio across the rays {travel_perp:.3f} < {FRAME_TRAVEL_RATIO}; rows "
+                     f"miss by up to {miss_max:.1f} m): frame camera")
     elif ortho and miss_max > MISS_LIMIT_M:
         cls = "map-projected"
         notes.append(f"orthogonal ground axes ({axis_angle:.3f} deg), equal GSDs and rows whose "
@@ -177,7 +210,7 @@ def analyse_rpc(
         gsd_ratio=gsd_l / gsd_s if gsd_s > 0 else math.nan,
         centre_travel_ratio=travel_ratio, intersection_eig_ratio=float(np.median(ratio)),
         field_of_view_rad=fov, sample_domain_px=float(s1 - s0), crop_refit=crop,
-        classification=cls, notes=notes,
+        classification=cls, notes=notes, centre_travel_perp_ratio=travel_perp,
     )
     return diag, grid, centres
 

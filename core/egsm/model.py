@@ -33,6 +33,21 @@ adjustment's Jacobians simple.
 
 Line time: ``t(l) = t0 + l * dt`` seconds since ``epoch_utc`` when known (metadata or a
 common time axis of a pass), else NaN (the periodic terms then cannot be used).
+
+Per-detector line delay (optional, default none: ``line_delay = ()``): detector ``s`` of image
+line ``l`` is acquired at the line-time ``l + delta(s)``, i.e. with the pose (position, ``R_o``,
+``R_s``) of line ``l + delta(s)``::
+
+    delta(s) = sum_k line_delay[k] q^k     (lines),   q = (s - width / 2) / (width / 2)
+
+It models a CCD whose detectors do not all integrate at the same instant (staggered CCD
+segments, a CCD read out along the line) and RPCs refined by an image-space affine correction
+(``line += a1 sample``: Grodecki & Dial's bias compensation), whose image rows are then no
+longer scan lines: their lines of sight do not meet in one point. With a delay,
+:meth:`project`, :meth:`localize` and :meth:`lines_of_sight` use the acquisition line of each
+pixel; :meth:`position`, :meth:`rotation` and the other per-line queries stay the pose *at*
+line-time ``l``. A constant term is a plain time shift (kept for the re-normalisation of a
+recovered polynomial).
 """
 
 from __future__ import annotations
@@ -106,6 +121,8 @@ class EgsmModel(PushbroomSensor):
         periodic: pass-shared periodic attitude terms (need ``t0``/``dt``).
         t0, dt: line time ``t(l) = t0 + l dt`` (s since ``epoch_utc``), NaN when unknown.
         epoch_utc, pass_id: time axis and pass identifiers (informative / grouping).
+        line_delay: per-detector line delay coefficients (lines; module docstring), ``()``
+            when all detectors of a line are acquired together (the default).
         meta: JSON-able provenance and diagnostics (recovery report, source RPC, ...).
     """
 
@@ -124,10 +141,17 @@ class EgsmModel(PushbroomSensor):
     epoch_utc: str = ""
     pass_id: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    line_delay: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("orbit", "attitude", "position_correction", "attitude_correction"):
             object.__setattr__(self, name, _coeffs(getattr(self, name), name))
+        delay = tuple(float(v) for v in np.atleast_1d(np.asarray(self.line_delay, float)))
+        if not all(math.isfinite(v) for v in delay):
+            raise InputError(f"EGSM {self.image_id}: line_delay must be finite.")
+        while delay and delay[-1] == 0.0:
+            delay = delay[:-1]
+        object.__setattr__(self, "line_delay", delay)
         if not (self.line_half > 0 and math.isfinite(self.line_center)):
             raise InputError(f"EGSM {self.image_id}: line_half must be > 0 (got "
                              f"{self.line_half}).")
@@ -148,6 +172,56 @@ class EgsmModel(PushbroomSensor):
     def has_time(self) -> bool:
         """True when the line time ``t0``, ``dt`` is known."""
         return math.isfinite(self.t0) and math.isfinite(self.dt)
+
+    # -- per-detector line delay ---------------------------------------------------------------
+    @property
+    def has_line_delay(self) -> bool:
+        """True when the detectors of a line are not all acquired at the line's time."""
+        return bool(self.line_delay)
+
+    def line_delay_px(self, sample: Any) -> np.ndarray:
+        """``delta(s)`` (lines) of the detectors at GDAL samples ``s`` (same shape; 0 without a
+        delay)."""
+        s = np.asarray(sample, float)
+        if not self.line_delay:
+            return np.zeros_like(s)
+        half = 0.5 * self.width
+        return np.polynomial.polynomial.polyval((s - half) / half, self.line_delay)
+
+    def acquisition_line(self, sample: Any, line: Any) -> np.ndarray:
+        """Line-time at which pixel ``(sample, line)`` was acquired: ``line + delta(sample)``
+        (broadcast shape)."""
+        s, l_ = np.broadcast_arrays(np.asarray(sample, float), np.asarray(line, float))
+        return l_ + self.line_delay_px(s)
+
+    def _scan_residual(self, xyz: np.ndarray, line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Scan-plane residual of image line ``line`` (base class), with the line delay: the
+        point is seen from the pose of line ``line + delta(s)``, ``s`` its own sample (a
+        fixed-point iteration; ``delta`` varies slowly along the CCD)."""
+        g, s = super()._scan_residual(xyz, line)
+        if not self.line_delay:
+            return g, s
+        for _ in range(3):
+            g, s = super()._scan_residual(xyz, line + self.line_delay_px(np.nan_to_num(s)))
+        return g, s
+
+    def lines_of_sight(self, sample: Any, line: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(origin, direction) of pixels (base class), from each pixel's acquisition line."""
+        if not self.line_delay:
+            return super().lines_of_sight(sample, line)
+        s, l_ = np.broadcast_arrays(np.asarray(sample, float), np.asarray(line, float))
+        return super().lines_of_sight(s, self.acquisition_line(s, l_))
+
+    def lines_of_sight_grid(
+        self, samples: np.ndarray, lines: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Lines of sight of a grid (base class); with a line delay the origins differ along a
+        line, so this refuses (use :meth:`lines_of_sight`)."""
+        if self.line_delay:
+            raise InputError(f"EGSM {self.image_id}: lines_of_sight_grid has one origin per "
+                             "line; this model has a per-detector line delay, use "
+                             "lines_of_sight(sample, line).")
+        return super().lines_of_sight_grid(samples, lines)
 
     # -- exterior orientation -----------------------------------------------------------------
     def orbit_position(self, line: Any) -> np.ndarray:
@@ -233,6 +307,8 @@ class EgsmModel(PushbroomSensor):
                             "cheb(attitude) + cheb(attitude_correction) + periodic(t)",
                 "position": "Xs = cheb(orbit) + R_o^T cheb(position_correction)",
                 "time": "t(line) = t0 + line dt, seconds since epoch_utc",
+                "line_delay": "pixel (s, l) acquired at line-time l + sum_k line_delay[k] q^k, "
+                              "q = (s - width / 2) / (width / 2); [] = none",
             },
             "width_px": self.width,
             "height_px": self.height,
@@ -248,6 +324,7 @@ class EgsmModel(PushbroomSensor):
             "dt_s": None if not math.isfinite(self.dt) else self.dt,
             "epoch_utc": self.epoch_utc,
             "pass_id": self.pass_id,
+            "line_delay_px": list(self.line_delay),
             "meta": self.meta,
         }
 
@@ -276,6 +353,7 @@ class EgsmModel(PushbroomSensor):
                 epoch_utc=str(d.get("epoch_utc", "")),
                 pass_id=str(d.get("pass_id", "")),
                 meta=dict(d.get("meta", {})),
+                line_delay=tuple(float(v) for v in d.get("line_delay_px", []) or []),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"egsm model JSON: missing or bad field ({exc}).") from exc
@@ -301,7 +379,8 @@ class EgsmModel(PushbroomSensor):
         return (f"EgsmModel({self.image_id!r}, {self.width}x{self.height}, "
                 f"f={self.focal_length:.1f} px, orbit order {self.orbit.shape[0] - 1}, "
                 f"attitude order "
-                f"{self.attitude.shape[0] - 1})")
+                f"{self.attitude.shape[0] - 1}"
+                f"{', line delay' if self.line_delay else ''})")
 
 
 def from_pushbroom(

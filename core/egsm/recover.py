@@ -39,8 +39,26 @@ Steps (frames: ECEF EPSG:4978 metres; pixels in GDAL's convention; see :mod:`.mo
    ``x0 = 0`` (absorbed by the pitch); ``dy`` is not estimated (a quadratic ``dy`` is
    degenerate with ``y0``, a linear one with ``f``).
 
-The result is an :class:`~.model.EgsmModel` with ``meta["recovery"]`` (diagnostics, class,
-conditioning, f/y0 reliability, fit statistics on the reference grid, timings).
+8. **Per-detector line delay** (optional, ``line_delay="auto"``): when the rays of a scan line
+   do not meet (diagnostics: LOS miss > 1 m), the refinement is repeated with the detectors of
+   image line ``l`` seen from the pose of line ``l + delta(s)``, ``delta`` a polynomial of
+   order ``line_delay_order`` (4) in the normalised sample without constant term (a constant
+   is a time shift: the orbit absorbs it); kept when significant (> 3 sigma) and the grid RMS
+   drops by 20 %. Physical causes: CCD segments / detectors integrating at different instants,
+   and RPCs refined by an image-space affine correction (``line += a1 sample``, Grodecki & Dial
+   bias compensation: the WHU-TLC ZY-3 RPCs, ~6 lines over the domain), which make the image
+   rows slanted scan lines. On SPOT-2 (COSI-Corr RPC of the physical model with its look-angle
+   table) a quartic delay is found. See :class:`~.model.EgsmModel` (``line_delay``).
+
+Crop rasters far smaller than the RPC's validity domain (< half of it) get their own grid
+nodes and weights (equal total weight to the rest of the domain), so the model is fitted where
+the image is while the whole domain still determines ``f``.
+
+The result is an :class:`~egsm.core.egsm.model.EgsmModel` with ``meta["recovery"]``
+(diagnostics, class, conditioning, f/y0 reliability, fit statistics on the reference grid, the
+line delay attempt (``line_delay``: tried, kept, delay and sigma, grid RMS with and without),
+the time source (``time_source``: the RPC's extras or the vendor metadata, see
+:mod:`.vendor_meta`) and timings).
 """
 
 from __future__ import annotations
@@ -65,6 +83,8 @@ _log = logging.getLogger(__name__)
 
 #: Assumed accuracy of the RPC (px) when weighting the y0 prior; see step 3.
 _DATA_SIGMA_PX = 1e-4
+#: LOS miss (m) above which the automatic line delay is tried (the diagnostics' limit).
+_DELAY_MISS_M = 1.0
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -100,33 +120,39 @@ def _interior_from_chords(
         w * (s - sm[:, None]) ** 2)
     f = 1.0 / slope
     y0 = y0_prior
-    c = tm - np.sum(w * np.arctan((s - y0) / f), axis=1) / np.sum(w, axis=1)
     ii = np.flatnonzero(valid.ravel())
     li = np.repeat(np.arange(n_l), s.size)[ii]
     sv = np.tile(s, n_l)[ii]
     tv = theta.ravel()[ii]
+    cnt = np.bincount(li, minlength=n_l).astype(float)
+    cnt[cnt == 0] = 1.0
+
+    def line_mean(v: np.ndarray) -> np.ndarray:
+        return np.bincount(li, weights=v, minlength=n_l) / cnt
+
     # prior on y0 in angle units: data sigma ~ _DATA_SIGMA_PX / f rad
     wp = (_DATA_SIGMA_PX / f) / y0_sigma
     sigma_f = sigma_y0 = math.nan
+    # Gauss-Newton by variable projection: the per-line offsets c_l are linear, eliminated
+    # exactly (c_l = line mean of theta - atan), leaving the line-centred Jacobian in f, y0
     for _ in range(20):
         d = sv - y0
         den = f * f + d * d
-        r = np.arctan(d / f) + c[li] - tv
+        a = np.arctan(d / f)
+        c = line_mean(tv - a)
+        r = a + c[li] - tv
         jf = -d / den
         jy = -f / den
-        rows = ii.size
-        jac = np.zeros((rows + 1, 2 + n_l))
-        jac[:rows, 0] = jf
-        jac[:rows, 1] = jy
-        jac[np.arange(rows), 2 + li] = 1.0
-        jac[rows, 1] = wp
+        jac = np.empty((ii.size + 1, 2))
+        jac[:-1, 0] = jf - line_mean(jf)[li]
+        jac[:-1, 1] = jy - line_mean(jy)[li]
+        jac[-1] = (0.0, wp)
         res = np.concatenate([r, [wp * (y0 - y0_prior)]])
         norm = np.linalg.norm(jac, axis=0)
         norm[norm == 0] = 1.0
         step = np.linalg.lstsq(jac / norm, -res, rcond=1e-13)[0] / norm
         f += step[0]
         y0 += step[1]
-        c += step[2:]
         if abs(step[0]) < 1e-9 * abs(f) and abs(step[1]) < 1e-7:
             break
     dof = max(ii.size - (2 + n_l), 1)
@@ -164,10 +190,15 @@ def _initial_rotations(grid: RayGrid, centres: np.ndarray, f: float, y0: float) 
 # step 7: joint refinement
 # ------------------------------------------------------------------------------------------------
 class _Problem:
-    """Observations of the joint refinement and the residual / Jacobian of eq. (1)."""
+    """Observations of the joint refinement and the residual / Jacobian of eq. (1).
+
+    Parameters ``x = [f, y0, a2, d_1..d_nd, orbit, attitude]``; ``d_k`` (lines) are the
+    per-detector line delay ``delta = sum_k d_k q^k`` (``q`` = normalised sample of the sampled
+    domain): observation ``(l, s)`` is seen from the pose of line ``l + delta(s)``.
+    """
 
     def __init__(self, grid: RayGrid, lc: float, lh: float, s_mid: float, s_half: float,
-                 n_o: int, n_a: int) -> None:
+                 n_o: int, n_a: int, n_d: int = 0) -> None:
         n_l, n_s, n_h = grid.xyz.shape[:3]
         mask = np.broadcast_to(grid.valid[:, :, None], (n_l, n_s, n_h)).ravel()
         li = np.broadcast_to(np.arange(n_l)[:, None, None], (n_l, n_s, n_h)).ravel()[mask]
@@ -177,23 +208,51 @@ class _Problem:
         self.u = (grid.lines - lc) / lh
         self.lc, self.lh = lc, lh
         self.q = (sv - s_mid) / s_half
-        self.n_o, self.n_a = n_o, n_a
-        self.t_orb = C.chebvander(self.u, n_o)  # (n_l, n_o + 1)
-        self.t_att = C.chebvander(self.u, n_a)
+        self.n_o, self.n_a, self.n_d = n_o, n_a, n_d
+        self.qpow = np.stack([self.q ** (k + 1) for k in range(n_d)], axis=1) if n_d else \
+            np.zeros((sv.size, 0))
         self.rate = 1.0
+        self._all = np.arange(sv.size)
+        #: observation weights (both coordinates), 1 unless :meth:`weight_raster` is used
+        self.w = np.ones(sv.size)
+
+    def weight_raster(self, grid: RayGrid, width: float, height: float) -> None:
+        """Weight the observations on the raster so that they count as much as the rest of
+        the validity domain (a crop keeping the full scene's polynomial: the model must fit
+        where the image is, and the whole domain still determines f)."""
+        lines = grid.lines[self.li]
+        inside = (self.s >= 0) & (self.s <= width) & (lines >= 0) & (lines <= height)
+        n_in = int(np.count_nonzero(inside))
+        if 0 < n_in < inside.size:
+            self.w = np.where(inside, math.sqrt((inside.size - n_in) / n_in), 1.0)
+
+    @property
+    def n_par(self) -> int:
+        return 3 + self.n_d + 3 * (self.n_o + 1) + 3 * (self.n_a + 1)
 
     def unpack(self, x: np.ndarray):
-        n_o, n_a = self.n_o, self.n_a
+        n_o, n_a, n_d = self.n_o, self.n_a, self.n_d
         f, y0, a2 = x[0], x[1], x[2]
-        k = 3
+        d = x[3:3 + n_d]
+        k = 3 + n_d
         orbit = x[k:k + 3 * (n_o + 1)].reshape(n_o + 1, 3)
         k += 3 * (n_o + 1)
         att = x[k:k + 3 * (n_a + 1)].reshape(n_a + 1, 3)
-        return f, y0, a2, orbit, att
+        return f, y0, a2, d, orbit, att
 
     @staticmethod
-    def pack(f, y0, a2, orbit, att) -> np.ndarray:
-        return np.concatenate([[f, y0, a2], np.ravel(orbit), np.ravel(att)])
+    def pack(f, y0, a2, d, orbit, att) -> np.ndarray:
+        return np.concatenate([[f, y0, a2], np.ravel(d), np.ravel(orbit), np.ravel(att)])
+
+    def obs_u(self, d: np.ndarray, line_shift: Any = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(u of the poses, index of each observation's pose): one pose per reference line
+        without a delay, one per observation with it."""
+        if self.n_d == 0 and np.ndim(line_shift) == 0:
+            return self.u + float(line_shift) / self.lh, self.li
+        delta = np.zeros_like(self.q)
+        for dk in np.asarray(d, float)[::-1]:  # Horner: sum_k d_k q^k, k >= 1
+            delta = (delta + dk) * self.q
+        return self.u[self.li] + (delta + line_shift) / self.lh, self._all
 
     def pose(self, orbit: np.ndarray, att: np.ndarray, u: np.ndarray):
         c = C.chebval(u, orbit).T
@@ -203,27 +262,30 @@ class _Problem:
         ang = C.chebval(u, att).T
         return c, ro, ang
 
-    def image_xy(self, x: np.ndarray, line_shift: float = 0.0):
-        """Image-plane (x, y) px of every observation seen from its own line (+ shift)."""
-        f, y0, a2, orbit, att = self.unpack(x)
-        u = self.u + line_shift / self.lh
+    def image_xy(self, x: np.ndarray, line_shift: Any = 0.0):
+        """Image-plane (x, y) px of every observation seen from its own (acquisition) line
+        (+ shift, lines: a scalar or one per observation)."""
+        f, y0, a2, d, orbit, att = self.unpack(x)
+        u, idx = self.obs_u(d, line_shift)
         c, ro, ang = self.pose(orbit, att, u)
         rs = rotation_matrix(ang[:, 0], ang[:, 1], ang[:, 2])
         r = rs @ ro
-        p = np.einsum("nij,nj->ni", r[self.li], self.xyz - c[self.li])
+        p = np.einsum("nij,nj->ni", r[idx], self.xyz - c[idx])
         return -f * p[:, 0] / p[:, 2], -f * p[:, 1] / p[:, 2]
 
     def residuals(self, x: np.ndarray, use_a2: bool) -> np.ndarray:
-        f, y0, a2, _, _ = self.unpack(x)
+        f, y0, a2, _, _, _ = self.unpack(x)
         xi, yi = self.image_xy(x)
         dx = a2 * self.q * self.q if use_a2 else 0.0
-        return np.concatenate([(xi - dx) / self.rate, yi - (self.s - y0)])
+        return np.concatenate([self.w * (xi - dx) / self.rate, self.w * (yi - (self.s - y0))])
 
     def jacobian(self, x: np.ndarray, use_a2: bool) -> tuple[np.ndarray, np.ndarray]:
         """(residuals, Jacobian): analytic in f, y0, a2, the centres and the angles; the orbital
-        frame's dependence on the orbit's linear part by forward differences."""
-        f, y0, a2, orbit, att = self.unpack(x)
-        c, ro, ang = self.pose(orbit, att, self.u)
+        frame's dependence on the orbit's linear part by forward differences, the line delay's
+        by central differences along the line."""
+        f, y0, a2, d, orbit, att = self.unpack(x)
+        uu, idx = self.obs_u(d)
+        c, ro, ang = self.pose(orbit, att, uu)
         rs = rotation_matrix(ang[:, 0], ang[:, 1], ang[:, 2])
         h = 1e-6
         drs = []
@@ -233,20 +295,19 @@ class _Problem:
             a_p, a_m = ang + e, ang - e
             drs.append((rotation_matrix(a_p[:, 0], a_p[:, 1], a_p[:, 2])
                         - rotation_matrix(a_m[:, 0], a_m[:, 1], a_m[:, 2])) / (2 * h))
-        li = self.li
-        v = self.xyz - c[li]
-        qo = np.einsum("nij,nj->ni", ro[li], v)
-        p = np.einsum("nij,nj->ni", rs[li], qo)
+        v = self.xyz - c[idx]
+        qo = np.einsum("nij,nj->ni", ro[idx], v)
+        p = np.einsum("nij,nj->ni", rs[idx], qo)
         px, py, pz = p[:, 0], p[:, 1], p[:, 2]
         xi, yi = -f * px / pz, -f * py / pz
         n = p.shape[0]
         dxdp = np.stack([-f / pz, np.zeros(n), f * px / pz ** 2], axis=1)
         dydp = np.stack([np.zeros(n), -f / pz, f * py / pz ** 2], axis=1)
         r_full = rs @ ro
-        dpdc = -r_full[li]  # (n, 3, 3): dp / dC
+        dpdc = -r_full[idx]  # (n, 3, 3): dp / dC
         dxdc = np.einsum("ni,nij->nj", dxdp, dpdc)
         dydc = np.einsum("ni,nij->nj", dydp, dpdc)
-        dpda = np.stack([np.einsum("nij,nj->ni", d[li], qo) for d in drs], axis=2)  # (n, 3, 3)
+        dpda = np.stack([np.einsum("nij,nj->ni", dd[idx], qo) for dd in drs], axis=2)
         # R_o depends on orbit[0] and orbit[1] (the linear part): derivative by differences
         dpdo = np.zeros((n, 3, 2, 3))
         if self.n_o >= 1:
@@ -256,24 +317,31 @@ class _Problem:
                     hk = 1e-3 * max(1.0, float(np.linalg.norm(orbit[k])) * 1e-6)
                     cp0, cp1 = c0.copy(), c1.copy()
                     (cp0 if k == 0 else cp1)[j] += hk
-                    ro_p = orbital_frame(cp0[None, :] + self.u[:, None] * cp1[None, :],
-                                         np.broadcast_to(cp1, (self.u.size, 3)))
+                    ro_p = orbital_frame(cp0[None, :] + uu[:, None] * cp1[None, :],
+                                         np.broadcast_to(cp1, (uu.size, 3)))
                     dro = (ro_p - ro) / hk
-                    m = np.matmul(rs, dro)  # per line
-                    dpdo[:, :, k, j] = np.einsum("nij,nj->ni", m[li], v)
+                    m = np.matmul(rs, dro)  # per pose
+                    dpdo[:, :, k, j] = np.einsum("nij,nj->ni", m[idx], v)
         dxda = np.einsum("ni,nij->nj", dxdp, dpda)
         dyda = np.einsum("ni,nij->nj", dydp, dpda)
-        to = self.t_orb[li]  # (n, n_o + 1)
-        ta = self.t_att[li]
-        n_p = 3 + 3 * (self.n_o + 1) + 3 * (self.n_a + 1)
-        jx = np.zeros((n, n_p))
-        jy = np.zeros((n, n_p))
+        to = C.chebvander(uu, self.n_o)[idx]  # (n, n_o + 1)
+        ta = C.chebvander(uu, self.n_a)[idx]
+        jx = np.zeros((n, self.n_par))
+        jy = np.zeros((n, self.n_par))
         jx[:, 0] = xi / f
         jy[:, 0] = yi / f
         jy[:, 1] = 1.0
         if use_a2:
             jx[:, 2] = -self.q * self.q
         k = 3
+        if self.n_d:
+            eps = 0.05  # lines
+            xp, yp = self.image_xy(x, np.full(n, eps))
+            xm, ym = self.image_xy(x, np.full(n, -eps))
+            gx, gy = (xp - xm) / (2 * eps), (yp - ym) / (2 * eps)
+            jx[:, k:k + self.n_d] = gx[:, None] * self.qpow
+            jy[:, k:k + self.n_d] = gy[:, None] * self.qpow
+            k += self.n_d
         jx[:, k:k + 3 * (self.n_o + 1)] = (to[:, :, None] * dxdc[:, None, :]).reshape(n, -1)
         jy[:, k:k + 3 * (self.n_o + 1)] = (to[:, :, None] * dydc[:, None, :]).reshape(n, -1)
         jx[:, k:k + 6] += np.einsum("ni,nikj->nkj", dxdp, dpdo).reshape(n, 6)
@@ -282,8 +350,9 @@ class _Problem:
         jx[:, k:] = (ta[:, :, None] * dxda[:, None, :]).reshape(n, -1)
         jy[:, k:] = (ta[:, :, None] * dyda[:, None, :]).reshape(n, -1)
         dx = a2 * self.q * self.q if use_a2 else 0.0
-        res = np.concatenate([(xi - dx) / self.rate, yi - (self.s - y0)])
-        return res, np.vstack([jx / self.rate, jy])
+        w = self.w
+        res = np.concatenate([w * (xi - dx) / self.rate, w * (yi - (self.s - y0))])
+        return res, np.vstack([w[:, None] * jx / self.rate, w[:, None] * jy])
 
 
 def _refine(prob: _Problem, x: np.ndarray, use_a2: bool, y0_prior: float, y0_sigma: float,
@@ -318,18 +387,17 @@ def _refine(prob: _Problem, x: np.ndarray, use_a2: bool, y0_prior: float, y0_sig
         if cost > prev_cost * (1 + 1e-9) and it > 2:
             step *= 0.5
         x = x + step
-        stalled = it > 3 and abs(prev_cost - cost) <= 1e-9 * cost
+        # converged: the step changes no residual by more than 1e-5 px (100x below the
+        # accuracy targets), or the cost no longer decreases
+        stalled = it >= 2 and abs(prev_cost - cost) <= 1e-6 * cost
         prev_cost = cost
         change = float(np.max(np.abs(js @ step_s)))
-        if change < 1e-6 or stalled:
+        if change < 1e-5 or stalled:
             break
-    res, jac = prob.jacobian(x, use_a2)
+    # statistics: residuals at the final parameters, covariance from the last Jacobian (one
+    # step of < 1e-5 px away: the same to many digits)
+    res = prob.residuals(x, use_a2)
     res_all = np.concatenate([res, [wp * (x[1] - y0_prior)]])
-    jac = np.vstack([jac, np.eye(1, n_p, 1) * wp])[:, free]
-    norm = np.linalg.norm(jac, axis=0)
-    norm[norm == 0] = 1.0
-    js = jac / norm
-    ev, vec = np.linalg.eigh(js.T @ js)
     dof = max(res.size - int(np.count_nonzero(free)), 1)
     s0 = math.sqrt(float(res_all @ res_all) / dof)
     keep = ev > ev[-1] * 1e-26
@@ -340,8 +408,10 @@ def _refine(prob: _Problem, x: np.ndarray, use_a2: bool, y0_prior: float, y0_sig
     info.update(iterations=it, sigma0_px=s0, condition=float(sv[0] / sv[-1]),
                 sigma_f_px=float(sig[0]), sigma_y0_px=float(sig[1]),
                 sigma_a2_px=float(sig[2]) if use_a2 else math.nan,
+                sigma_delay_lines=[float(v) for v in sig[3:3 + prob.n_d]],
                 n_obs=int(res.size), n_par=int(np.count_nonzero(free)))
     n = res.size // 2
+    res = res / np.concatenate([prob.w, prob.w])
     info["grid_rms_line_px"] = float(np.sqrt(np.mean(res[:n] ** 2)))
     info["grid_rms_sample_px"] = float(np.sqrt(np.mean(res[n:] ** 2)))
     info["grid_max_line_px"] = float(np.max(np.abs(res[:n])))
@@ -365,7 +435,9 @@ def _auto_attitude_order(angles: np.ndarray, u: np.ndarray, f: float, agile: boo
     return max(order, 4 if agile else 3)
 
 
-def _vendor_time(rpc) -> tuple[float, float, str]:
+def _vendor_time(rpc) -> tuple[float, float, str, str]:
+    """(t0, dt, epoch_utc, source): the RPC's extras (``t0``/``dt``/``epoch_utc``), else the
+    line time of its vendor metadata (Maxar XML, SPOT DIMAP; :mod:`.vendor_meta`)."""
     ex = getattr(rpc, "extras", {}) or {}
     def num(*keys):
         for k in keys:
@@ -378,7 +450,14 @@ def _vendor_time(rpc) -> tuple[float, float, str]:
     t0 = num("t0", "t0_s", "first_line_time_s")
     dt = num("dt", "dt_s", "line_period_s")
     epoch = str(ex.get("epoch_utc", ex.get("acquisition_time", "")) or "")
-    return t0, dt, epoch
+    if math.isfinite(t0) and math.isfinite(dt):
+        return t0, dt, epoch, "rpc extras"
+    from .vendor_meta import vendor_time
+
+    vt0, vdt, vepoch, src = vendor_time(rpc)
+    if math.isfinite(vt0) and math.isfinite(vdt):
+        return vt0, vdt, vepoch, f"vendor metadata {src}"
+    return t0, dt, epoch, ""
 
 
 def recover_egsm(
@@ -394,6 +473,8 @@ def recover_egsm(
     image_id: str | None = None,
     allow_inconsistent: bool = True,
     max_residual_px: float = 1.0,
+    line_delay: bool | str = "auto",
+    line_delay_order: int = 4,
 ) -> EgsmModel:
     """Recover the equivalent push-broom sensor model of an RPC (seed Section IV-B).
 
@@ -415,6 +496,11 @@ def recover_egsm(
             raises :class:`InputError` for them.
         max_residual_px: refuse (InputError) when the refined EGSM misses the RPC by more than
             this on the reference grid (px): such an RPC is no push-broom model.
+        line_delay: estimate a per-detector line delay ``delta(s)`` (polynomial of order
+            ``line_delay_order`` without constant; :class:`~.model.EgsmModel`): ``True``,
+            ``False`` or ``"auto"`` (tried when the rays of a scan line do not meet, LOS miss >
+            1 m, and kept when significant and it cuts the grid RMS by 20 %).
+        line_delay_order: order of ``delta(s)`` (1 linear, 2 quadratic, ...; default 4).
 
     Returns:
         The :class:`~egsm.core.egsm.model.EgsmModel`; ``meta["recovery"]`` holds the diagnostics,
@@ -433,13 +519,17 @@ def recover_egsm(
         raise InputError(f"attitude_order {attitude_order}: must be within 0..12 (or None).")
     if ccd_distortion not in (True, False, "auto"):
         raise InputError(f"ccd_distortion {ccd_distortion!r}: use True, False or 'auto'.")
+    if line_delay not in (True, False, "auto"):
+        raise InputError(f"line_delay {line_delay!r}: use True, False or 'auto'.")
+    if not 0 <= int(line_delay_order) <= 4:
+        raise InputError(f"line_delay_order {line_delay_order}: must be within 0..4.")
     n_lines = max(int(n_lines), orbit_order + 3, (attitude_order or 0) + 3, 9)
     n_samples = max(int(n_samples), 7)
 
     try:
         return _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines,
                         n_samples, max_iter, image_id, allow_inconsistent, max_residual_px,
-                        t_start)
+                        t_start, line_delay, int(line_delay_order))
     except np.linalg.LinAlgError as exc:
         raise InputError(f"{name}: the RPC's lines of sight are numerically degenerate ({exc}); "
                          "it does not describe a push-broom camera an EGSM can be recovered "
@@ -447,7 +537,8 @@ def recover_egsm(
 
 
 def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines, n_samples,
-             max_iter, image_id, allow_inconsistent, max_residual_px, t_start) -> EgsmModel:
+             max_iter, image_id, allow_inconsistent, max_residual_px, t_start, line_delay,
+             line_delay_order) -> EgsmModel:
     import os
 
     timings: dict[str, float] = {}
@@ -504,7 +595,10 @@ def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines
     # step 7: joint refinement
     t = time.perf_counter()
     prob = _Problem(grid, lc, lh, s_mid, s_half, orbit_order, n_a)
-    x = _Problem.pack(f0, y00, 0.0, orbit0, att0)
+    small_raster = bool(width < 0.5 * (s1 - s0) or height < 0.5 * (l1 - l0))
+    if small_raster:
+        prob.weight_raster(grid, float(width), float(height))
+    x = _Problem.pack(f0, y00, 0.0, [], orbit0, att0)
     xi_a, _ = prob.image_xy(x)
     xi_b, _ = prob.image_xy(x, line_shift=1.0)
     rate = float(np.median(np.abs(xi_b - xi_a)))
@@ -516,10 +610,37 @@ def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines
         a2, sa2 = float(x[2]), info["sigma_a2_px"]
         if not (abs(a2) > 1e-3 and abs(a2) > 3.0 * (sa2 if math.isfinite(sa2) else 0.0)):
             x[2] = 0.0
-            x, info = _refine(prob, x, False, s_mid, 2.0 * s_half, max_iter, fb.scaled(90, 95))
+            x, info = _refine(prob, x, False, s_mid, 2.0 * s_half, min(max_iter, 4),
+                              fb.scaled(90, 95))
             a2_kept = False
+    # optional per-detector line delay (rows whose rays do not meet; see EgsmModel)
+    delay_info: dict[str, Any] = {"tried": False}
+    want_delay = line_delay is True or (line_delay == "auto"
+                                        and diag.los_miss_max_m > _DELAY_MISS_M)
+    if want_delay and line_delay_order > 0:
+        prob_d = _Problem(grid, lc, lh, s_mid, s_half, orbit_order, n_a, n_d=line_delay_order)
+        prob_d.rate = prob.rate
+        prob_d.w = prob.w
+        f_, y0_, a2_, _, orbit_, att_ = prob.unpack(x)
+        xd = _Problem.pack(f_, y0_, a2_, np.zeros(line_delay_order), orbit_, att_)
+        xd, info_d = _refine(prob_d, xd, a2_kept, s_mid, 2.0 * s_half, max_iter,
+                             fb.scaled(95, 98))
+        worst0 = max(info["grid_max_line_px"], info["grid_max_sample_px"])
+        worst1 = max(info_d["grid_max_line_px"], info_d["grid_max_sample_px"])
+        rms0 = math.hypot(info["grid_rms_line_px"], info["grid_rms_sample_px"])
+        rms1 = math.hypot(info_d["grid_rms_line_px"], info_d["grid_rms_sample_px"])
+        d_est = prob_d.unpack(xd)[3]
+        sd = np.asarray(info_d["sigma_delay_lines"], float)
+        significant = bool(np.any(np.abs(d_est) > np.maximum(3.0 * np.nan_to_num(sd), 1e-3)))
+        keep = line_delay is True or (significant and math.isfinite(rms1) and rms1 < 0.8 * rms0
+                                      and worst1 <= worst0)
+        delay_info = {"tried": True, "kept": bool(keep), "delay_lines": d_est.tolist(),
+                      "sigma_lines": sd.tolist(), "grid_rms_px_without": rms0,
+                      "grid_rms_px_with": rms1}
+        if keep:
+            prob, x, info = prob_d, xd, info_d
     timings["refine_s"] = time.perf_counter() - t
-    f, y0, a2, orbit, att = prob.unpack(x)
+    f, y0, a2, d_fit, orbit, att = prob.unpack(x)
     worst = max(info["grid_max_line_px"], info["grid_max_sample_px"])
     if not math.isfinite(worst) or worst > max_residual_px:
         raise InputError(
@@ -537,10 +658,16 @@ def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines
     a2 = float(a2) if a2_kept else 0.0
     dxc = (a2 * dlt * dlt / s_half ** 2, 2 * a2 * h_i * dlt / s_half ** 2,
            a2 * h_i * h_i / s_half ** 2)
+    # the line delay over the sampled domain, re-expressed in the camera's q = (s - w/2) / (w/2)
+    delay_coef: tuple[float, ...] = ()
+    if prob.n_d:
+        P = np.polynomial.Polynomial
+        delay_coef = tuple(float(v) for v in
+                           P(np.concatenate([[0.0], d_fit]))(P([dlt / s_half, h_i / s_half])).coef)
     sensor = rpc_model.sensor or "RPC-EGSM"
     camera = Camera(str(sensor), float(f), int(width), 0.0, float(y0),
                     segments=(CCDSegment(0.0, float(width), dx=dxc),))
-    t0, dt, epoch = _vendor_time(rpc_model)
+    t0, dt, epoch, time_source = _vendor_time(rpc_model)
     if image_id is None:
         image_id = os.path.splitext(os.path.basename(rpc_model.source or "image"))[0]
     crop_note = None
@@ -559,6 +686,7 @@ def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines
         "agile": bool(agile),
         "ccd_distortion": bool(a2_kept),
         "ccd_bending_px": a2,
+        "line_delay": _jsonable(dict(delay_info, model_coefficients_lines=list(delay_coef))),
         "line_domain_px": [l0, l1],
         "sample_domain_px": [s0, s1],
         "grid": [int(grid.lines.size), int(grid.samples.size), int(grid.heights.size)],
@@ -573,6 +701,7 @@ def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines
         "notes": list(diag.notes) + ([crop_note] if crop_note else []),
         "fit": info,
         "along_track_rate_px_per_line": prob.rate,
+        "time_source": time_source,
         "timings_s": timings,
     }
     timings["total_s"] = time.perf_counter() - t_start
@@ -580,6 +709,7 @@ def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines
         image_id=str(image_id), camera=camera, height=int(height), line_center=lc,
         line_half=lh, orbit=orbit, attitude=att, t0=t0, dt=dt, epoch_utc=epoch,
         meta={"source_rpc": rpc_model.source, "recovery": _jsonable(recovery)},
+        line_delay=delay_coef,
     )
     fb.set_progress(100)
     return model

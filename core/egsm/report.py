@@ -94,6 +94,14 @@ def _orbit_attitude_figure(model):
     return fig
 
 
+def _delay_span(model) -> float | None:
+    """max - min of the model's per-detector line delay over the CCD (lines), None without."""
+    if not getattr(model, "has_line_delay", False):
+        return None
+    d = model.line_delay_px(np.linspace(0.0, float(model.width), 101))
+    return float(np.ptp(d))
+
+
 def write_recovery_report(results: Sequence[RecoveryResult], path: str | os.PathLike[str],
                           *, title: str = "EGSM recovery from RPCs") -> str:
     """Write the HTML report of a recovery run (atomic); returns the path."""
@@ -129,13 +137,16 @@ def write_recovery_report(results: Sequence[RecoveryResult], path: str | os.Path
                      "yes" if rec.get("f_reliable") else "no",
                      "yes" if rec.get("y0_reliable") else "no",
                      rec.get("orbit_order"), rec.get("attitude_order"),
-                     rec.get("ccd_bending_px"), rec.get("conditioning"),
+                     rec.get("ccd_bending_px"), _delay_span(m), rec.get("conditioning"),
                      rec.get("timings_s", {}).get("total_s")])
     rep.table(["image", "f (px)", "y0 (px)", "sigma f", "sigma y0", "f reliable",
                "y0 reliable", "orbit order", "attitude order", "CCD bending (px)",
-               "condition", "time (s)"], rows,
+               "line delay span (lines)", "condition", "time (s)"], rows,
               caption="sigma: formal standard deviations of the joint refinement (px); "
-                      "condition: of the column-scaled Jacobian")
+                      "line delay span: max - min over the CCD of the per-detector line delay "
+                      "(empty: none; rows whose rays do not meet, e.g. RPCs refined by an "
+                      "image-space affine correction); condition: of the column-scaled "
+                      "Jacobian")
     rep.heading("RPC self-consistency diagnostics")
     rows = []
     for r in results:

@@ -37,6 +37,9 @@ def test_clean_pushbroom(rpc):
     assert d.los_miss_max_m < 0.01  # 1e-6 px fit error x 0.7 m GSD, far below 1 cm
     assert d.ray_curvature_max_px < 1e-3
     assert 0.9 < d.centre_travel_ratio < 3.0
+    # across the rays the centres travel as much as in total (near-nadir scan: the depth
+    # scatter of the intersections is along the rays)
+    assert d.centre_travel_perp_ratio == pytest.approx(d.centre_travel_ratio, rel=0.2)
     assert d.gsd_sample_m == pytest.approx(0.7, rel=0.2)
     assert not d.crop_refit
     assert d.to_dict()["classification"] == "pushbroom-l1"
@@ -102,3 +105,18 @@ def test_real_pleiades_is_pushbroom():
         "pleiades/s2p_history/calanques/RPC_PHR1A_P_201304171037198_SEN_616226101-001.XML"))
     assert d.classification == "pushbroom-l1"
     assert np.isfinite(d.intersection_eig_ratio) and d.intersection_eig_ratio > 10
+
+
+def test_crop_raster_gets_its_own_nodes():
+    """A 500x500 crop in the corner of a 42000x36000 validity domain: the diagnostics' grid
+    has lines and samples inside the raster (the recovery weights them)."""
+    from egsm.core.egsm.diagnostics import analyse_rpc
+
+    path = RPC_DIR / "worldview3/shareloc_buenos_aires/wv3_20.NTF"
+    if not path.exists():
+        pytest.skip("crop not present")
+    rpc = RPCModel.read(path)
+    _, grid, _ = analyse_rpc(rpc)
+    w, h = rpc.raster_size()
+    assert np.count_nonzero((grid.samples >= 0) & (grid.samples <= w)) >= 9
+    assert np.count_nonzero((grid.lines >= 0) & (grid.lines <= h)) >= 9

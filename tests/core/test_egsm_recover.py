@@ -179,3 +179,111 @@ def test_frame_sensor_is_refused():
     with pytest.raises(InputError, match="frame camera"):
         recover_egsm(RPCModel.read(path))
 
+
+
+# ------------------------------------------------------------------------------------------------
+# per-detector line delay (additive EgsmModel feature)
+# ------------------------------------------------------------------------------------------------
+def _delayed(sim, delay=(0.0, 4.0, -1.5)):
+    from dataclasses import replace
+
+    from egsm.core.egsm import from_pushbroom
+
+    nom = sim["zy3"].nominal_model("S1_NAD")
+    base = from_pushbroom(nom)
+    return base, replace(base, line_delay=delay)
+
+
+def test_line_delay_model_geometry(sim, tmp_path):
+    base, model = _delayed(sim)
+    assert not base.has_line_delay and model.has_line_delay
+    s, line = np.meshgrid(np.linspace(0, model.width, 9), np.linspace(0, model.height, 9))
+    s, line = s.ravel(), line.ravel()
+    # each pixel is seen from the pose of its acquisition line l + delta(s)
+    q = (s - 0.5 * model.width) / (0.5 * model.width)
+    acq = line + 4.0 * q - 1.5 * q * q
+    np.testing.assert_allclose(model.acquisition_line(s, line), acq, atol=1e-12)
+    o, d = model.lines_of_sight(s, line)
+    ob, db = base.lines_of_sight(s, acq)
+    np.testing.assert_allclose(o, ob, atol=1e-6)
+    np.testing.assert_allclose(d, db, atol=1e-12)
+    # ground -> image inverts image -> ground, at two heights
+    for h in (0.0, 1500.0):
+        lon, lat = model.localize(s, line, h)
+        s2, l2 = model.project(lon, lat, h)
+        assert np.max(np.abs(s2 - s)) < 1e-6 and np.max(np.abs(l2 - line)) < 1e-6
+    # the delay moves the image of a ground point by about delta(s) lines
+    lon, lat = base.localize(s, line, 0.0)
+    _, l3 = model.project(lon, lat, 0.0)
+    assert np.max(np.abs((line - l3) - (4.0 * q - 1.5 * q * q))) < 0.05
+    back = EgsmModel.read_json(model.write_json(tmp_path / "d.json"))
+    assert back.line_delay == model.line_delay
+    assert EgsmModel.read_json(base.write_json(tmp_path / "b.json")).line_delay == ()
+    with pytest.raises(InputError, match="line delay"):
+        model.lines_of_sight_grid(np.arange(3.0), np.arange(3.0))
+
+
+def test_line_delay_recovered_from_an_rpc(sim):
+    """RPC fitted to a model whose detectors are acquired up to 5.5 lines apart: the rows' rays
+    do not meet; the recovery finds the delay and reproduces the RPC far below Table III."""
+    from egsm.core.rpc.fit import fit_rpc_to_model
+
+    _, model = _delayed(sim)
+    rpc, rep = fit_rpc_to_model(model, height_range=(0.0, 2000.0))
+    assert max(rep.check_max_line, rep.check_max_sample) < 1e-3
+    rec = recover_egsm(rpc)
+    assert rec.meta["recovery"]["diagnostics"]["los_miss_max_m"] > 1.0
+    assert rec.meta["recovery"]["line_delay"]["kept"] and rec.has_line_delay
+    s = np.linspace(0, model.width, 11)
+    # delta(s) up to a constant (a constant delay is a time shift absorbed by the orbit)
+    dd = rec.line_delay_px(s) - model.line_delay_px(s)
+    assert np.ptp(dd) < 0.01, dd
+    assert abs(rec.focal_length / model.focal_length - 1.0) < 1e-6
+    lines = np.linspace(0.0, model.height, 21)
+    assert np.sqrt(np.mean(np.sum((rec.position(lines) - model.position(lines)) ** 2, 1))) < 0.5
+    st = evaluate_egsm(rec, rpc, n_lines=21, n_samples=21)
+    plain = recover_egsm(rpc, line_delay=False)
+    st0 = evaluate_egsm(plain, rpc, n_lines=21, n_samples=21)
+    # the RPC reproduces the delayed model to < 1e-3 px; without the delay ~0.01 px remain
+    assert st.max_abs < 1e-3 and st.max_abs < 0.1 * st0.max_abs, (st, st0)
+
+
+def test_zy3_refined_rpc_needs_the_line_delay():
+    """WHU-TLC ZY-3 RPCs (refined by an image-space affine correction): rays of a row miss by
+    ~20 m; with the line delay the EGSM meets the paper's worst row and GDAL agrees."""
+    path = RPC_DIR / "zy3_tlc/whu_tlc_satmvs_re/rpc/0/base0126block0066.rpc"
+    if not path.exists():
+        pytest.skip("ZY-3 RPC not present")
+    rpc = RPCModel.read(path)
+    model = recover_egsm(rpc)
+    assert model.has_line_delay
+    st = evaluate_egsm(model, rpc, n_lines=31, n_samples=31)
+    assert st.meets_paper(), st
+    s0, l0, s1, l1 = rpc.image_domain()
+    s, line = np.meshgrid(np.linspace(s0 + 0.5, s1 - 0.5, 9), np.linspace(l0 + 0.5, l1 - 0.5, 9))
+    h = float(np.mean(rpc.height_range))
+    lon, lat = model.localize(s.ravel(), line.ravel(), h)
+    gs, gl, ok = _gdal_project(rpc, lon, lat, np.full(lon.size, h))
+    assert ok.all() and max(np.max(np.abs(gs - s.ravel())), np.max(np.abs(gl - line.ravel()))) \
+        < 0.05
+
+
+def test_corner_crop_of_a_full_scene_polynomial():
+    """A 500x500 WorldView-3 crop at the corner of its RPC's 42000x36000 domain: the raster's
+    own nodes and weights keep the fit on the image (paper's worst row met)."""
+    path = RPC_DIR / "worldview3/shareloc_buenos_aires/wv3_20.NTF"
+    if not path.exists():
+        pytest.skip("crop not present")
+    rpc = RPCModel.read(path)
+    st = evaluate_egsm(recover_egsm(rpc), rpc, n_lines=31, n_samples=31)
+    assert st.meets_paper(), st
+
+
+def test_noisy_frame_rpc_is_refused():
+    """SkySat L1B RPC whose rows miss by ~70 m: the centres scatter in depth but do not move
+    across the rays: a frame camera."""
+    path = RPC_DIR / "skysat/rpcm_vrt/rpc_unsupported.xml"
+    if not path.exists():
+        pytest.skip("SkySat RPC not present")
+    with pytest.raises(InputError, match="frame camera"):
+        recover_egsm(RPCModel.read(path))

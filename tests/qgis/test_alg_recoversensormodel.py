@@ -100,3 +100,25 @@ def test_missing_input_is_a_clean_error(alg_registered, tmp_path):
     with pytest.raises(QgsProcessingException, match="not found"):
         _process({"INPUT": [str(tmp_path / "nope_RPC.TXT")],
                   "OUTPUT_FOLDER": str(tmp_path / "o")})
+
+
+def test_line_delay_option_on_a_refined_zy3_rpc(alg_registered, tmp_path):
+    """LINE_DELAY (advanced enum): automatic finds the delay of a WHU-TLC ZY-3 RPC (rows whose
+    rays miss by ~20 m), None leaves it out and the Table III RMSE gets worse."""
+    from egsm.core.egsm import EgsmModel
+
+    path = RPC_DATA / "zy3_tlc/whu_tlc_satmvs_re/rpc/0/base0126block0066.rpc"
+    if not path.exists():
+        pytest.skip("ZY-3 RPC not present")
+    alg = QgsApplication.processingRegistry().algorithmById(ALG)
+    assert alg.parameterDefinition("LINE_DELAY").defaultValue() == 0
+    rmse = {}
+    for opt in (0, 2):
+        out = str(tmp_path / f"o{opt}")
+        res, ok = _run({"INPUT": [str(path)], "OUTPUT_FOLDER": out, "REPORT": "",
+                        "LINE_DELAY": opt})
+        assert ok, res
+        model = EgsmModel.read_json(os.path.join(out, "base0126block0066_egsm.json"))
+        assert model.has_line_delay == (opt == 0)
+        rmse[opt] = res["RMSE_LINE_MAX"]
+    assert rmse[0] < 0.005 < rmse[2]
