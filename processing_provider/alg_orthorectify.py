@@ -155,6 +155,18 @@ class OrthorectifyAlgorithm(EgsmAlgorithm):
                                   "px), {:.0%} valid").format(
             result.grid.width, result.grid.height, result.map_step_px, result.map_error_px,
             result.valid_fraction))
+        self._out = out
         return {self.OUTPUT: out, self.WIDTH: result.grid.width,
                 self.HEIGHT: result.grid.height, self.MAP_STEP: result.map_step_px,
                 self.VALID_FRACTION: result.valid_fraction}
+
+    def postProcessAlgorithm(self, context, feedback):  # noqa: N802
+        """Main thread: style the orthoimage (resources/styles/ortho.qml) if it gets loaded."""
+        out = getattr(self, "_out", None)
+        if out and context.willLoadLayerOnCompletion(out):
+            from ..egsm_plugin.postprocessors import StylePostProcessor
+
+            name = os.path.splitext(os.path.basename(out))[0]
+            context.layerToLoadOnCompletionDetails(out).setPostProcessor(
+                StylePostProcessor.create("ortho", name))
+        return {}

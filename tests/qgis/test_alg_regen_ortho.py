@@ -130,3 +130,49 @@ def test_errors(processing, scene, tmp_path):
         processing.run("egsm:correctimagepoints", {
             "INPUT": str(bad), "RPC": scene["image"], "GRID": scene["dem"],
             "OUTPUT": str(tmp_path / "o.csv")})
+
+
+def test_chain_by_folders_and_load_styled(processing, scene, tmp_path):
+    """INPUT_FOLDER / REFINED_FOLDER chain like a model does, and the ortho loads styled."""
+    from qgis.core import QgsProject
+
+    hr = scene["block"].scenario.height_range
+    iid = scene["iid"]
+    models = tmp_path / "models"
+    models.mkdir()
+    os.symlink(scene["json"], models / f"{iid}_egsm.json")
+    out = str(tmp_path / "refined")
+    res = processing.run("egsm:regeneraterpc", {
+        "INPUT_FOLDER": str(models), "OUTPUT_FOLDER": out, "HEIGHT_MIN": hr[0],
+        "HEIGHT_MAX": hr[1]})
+    assert res["N_MODELS"] == 1 and res["N_GRIDS"] == 1
+    summary = __import__("json").load(open(os.path.join(out, "regeneration.json")))
+    assert summary[0]["image_id"] == iid and summary[0]["grid_written"] is True
+    explicit = processing.run("egsm:orthorectify", {
+        "INPUT": scene["image"], "RPC": res["RPC_FILE"], "GRID": res["GRID_FILE"],
+        "DEM": scene["dem"], "OUTPUT": str(tmp_path / "a.tif")})
+    by_folder = processing.run("egsm:orthorectify", {
+        "INPUT": scene["image"], "REFINED_FOLDER": out, "DEM": scene["dem"],
+        "OUTPUT": str(tmp_path / "b.tif")})
+    assert np.array_equal(gdal.Open(explicit["OUTPUT"]).ReadAsArray(),
+                          gdal.Open(by_folder["OUTPUT"]).ReadAsArray())
+    with pytest.raises(QgsProcessingException, match="REFINED_FOLDER"):
+        processing.run("egsm:orthorectify", {
+            "INPUT": scene["image"], "REFINED_FOLDER": str(models), "DEM": scene["dem"],
+            "OUTPUT": str(tmp_path / "c.tif")})
+    with pytest.raises(QgsProcessingException, match="egsm.json"):
+        processing.run("egsm:regeneraterpc", {"INPUT_FOLDER": out,
+                                              "OUTPUT_FOLDER": str(tmp_path / "x")})
+    # desktop path: the output loads on completion, styled by ortho.qml
+    project = QgsProject.instance()
+    before = set(project.mapLayers())
+    processing.runAndLoadResults("egsm:orthorectify", {
+        "INPUT": scene["image"], "REFINED_FOLDER": out, "DEM": scene["dem"],
+        "OUTPUT": str(tmp_path / "d.tif")})
+    new = [project.mapLayer(i) for i in set(project.mapLayers()) - before]
+    try:
+        assert len(new) == 1 and new[0].name() == "d"
+        assert new[0].renderer().type() == "singlebandgray"
+        assert new[0].resampleFilter().zoomedInResampler() is not None  # bilinear from qml
+    finally:
+        project.removeMapLayers([lyr.id() for lyr in new])
