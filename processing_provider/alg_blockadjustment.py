@@ -39,6 +39,8 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
     CONTROL = "CONTROL"
     USE_DEM = "USE_DEM"
     ROBUST = "ROBUST"
+    VARIANCE_COMPONENTS = "VARIANCE_COMPONENTS"
+    COMPARE = "COMPARE"
     OUTPUT_FOLDER = "OUTPUT_FOLDER"
     REPORT = "REPORT"
     SIGMA0 = "SIGMA0"
@@ -71,6 +73,11 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         "Control point ids: comma-separated ids of points.csv used as GCPs (empty = every "
         "point with role control); the other points of points.csv are check points.\n"
         "Use the block DEM: constrain tie-point heights to dem.tif (sigma 5 m).\n"
+        "Variance components: estimate the image-coordinate variance of each image and weight "
+        "its observations by sigma0^2 / sigma_i^2 (seed Section V-D; on for blocks of two or "
+        "more images).\n"
+        "Compare: also adjust with the other model (EGSM / RFM affine) and put both side by "
+        "side in report.html (the other's files in a sub-folder named after it).\n"
         "Outputs: adjusted models (<image_id>_egsm.json, or refined <image_id>_RPC.TXT for "
         "RFM affine), residuals.csv, points.csv, adjustment.gpkg (points and residual "
         "layers), report.html (check-point tables, residual plots, attitude curves)."
@@ -105,6 +112,12 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             defaultValue=False))
         adv.append(QgsProcessingParameterBoolean(
             self.ROBUST, self.tr("Reject gross errors"), defaultValue=True))
+        adv.append(QgsProcessingParameterBoolean(
+            self.VARIANCE_COMPONENTS, self.tr("Variance components per image"),
+            defaultValue=True))
+        adv.append(QgsProcessingParameterBoolean(
+            self.COMPARE, self.tr("Also run the other model and compare in the report"),
+            defaultValue=False))
         for p in adv:
             p.setFlags(p.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
             self.addParameter(p)
@@ -145,6 +158,8 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         control = [c.strip() for c in ctrl_txt.split(",") if c.strip()] or None
         use_dem = self.parameterAsBool(parameters, self.USE_DEM, context)
         robust = self.parameterAsBool(parameters, self.ROBUST, context)
+        vce = self.parameterAsBool(parameters, self.VARIANCE_COMPONENTS, context)
+        compare = self.parameterAsBool(parameters, self.COMPARE, context)
         out = self.parameterAsFileOutput(parameters, self.OUTPUT_FOLDER, context)
         if not out:
             raise QgsProcessingException(self.tr("No output folder given (OUTPUT_FOLDER)."))
@@ -153,8 +168,8 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         res = self.run_core(
             adjust_block, folder, model, control=control, affine=affine,
             attitude_order=order or None, ccd_segments=ccd, pass_shared=pass_shared,
-            dem=True if use_dem else None, robust=robust,
-            feedback=self.core_feedback(feedback))
+            dem=True if use_dem else None, robust=robust, variance_components=vce or False,
+            compare=compare, feedback=self.core_feedback(feedback))
         files = res.write(out)
         s = res.summary()
         for m in res.messages:

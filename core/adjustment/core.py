@@ -113,6 +113,10 @@ class AdjustmentResult:
     history: list[dict[str, float]] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     options: dict[str, Any] = field(default_factory=dict)
+    variance_components: dict[str, dict[str, float]] = field(default_factory=dict)
+    jitter_scan: list[dict[str, float]] = field(default_factory=list)
+    ccd_nodes: dict[str, list[float]] = field(default_factory=dict)
+    other: AdjustmentResult | None = None
 
     def summary(self) -> dict[str, Any]:
         """Key figures (JSON-able)."""
@@ -128,11 +132,22 @@ class AdjustmentResult:
                 "timings_s": self.timings}
 
     def write(self, out_dir: str | os.PathLike[str], *, report: bool = True,
-              layers: bool = True) -> dict[str, str]:
-        """Write models, ``residuals.csv``, ``points.csv`` (+ GeoPackage layers), report."""
+              layers: bool = True, other: AdjustmentResult | None = None) -> dict[str, str]:
+        """Write models, ``residuals.csv``, ``points.csv`` (+ GeoPackage layers), report.
+
+        ``other``: a second result (e.g. the RFM affine baseline; default :attr:`other`, set
+        by ``adjust_block(..., compare=True)``) shown side by side in ``report.html``; its
+        models and tables go to ``out_dir/<other.model>/``."""
         from .report import write_outputs
 
-        return write_outputs(self, os.fspath(out_dir), report=report, layers=layers)
+        other = self.other if other is None else other
+        files = write_outputs(self, os.fspath(out_dir), report=report, layers=layers,
+                              other=other)
+        if other is not None:
+            sub = write_outputs(other, os.path.join(os.fspath(out_dir), other.model),
+                                report=False, layers=layers)
+            files.update({f"{other.model}:{k}": v for k, v in sub.items()})
+        return files
 
 
 # ------------------------------------------------------------------------------------------------
@@ -217,6 +232,8 @@ def adjust_block(
     max_iter: int = 30,
     max_attitude_order: int = 12,
     feedback: Feedback | None = None,
+    variance_components: bool | None = None,
+    compare: bool = False,
 ) -> AdjustmentResult:
     """Adjust a block with the EGSM self-calibration or the RFM affine model.
 
@@ -230,12 +247,15 @@ def adjust_block(
         attitude_order: order of the attitude deflections: an int or per-image dict (fixed), or
             None (adaptive: start at 2, raised by 2 per image while its residuals along the
             line show systematic error, up to ``max_attitude_order``; with the pass-shared
-            jitter model the per-image order stays at 2).
+            jitter model per-image constant offsets, orbit and attitude order 0, raised by 1).
         ccd_segments: CCD segments of each sensor's additional parameters: "auto" (the EGSM
-            camera's segments), a count (equal segments), interior node positions (px), or a
-            dict sensor -> count/nodes; 0 or "none" = no additional parameters.
+            camera's segments; a single-segment camera, e.g. recovered from RPCs, gets its
+            joints detected from the residuals of a first adjustment, :mod:`.ccd`), a count
+            (equal segments), interior node positions (px), or a dict sensor -> count/nodes;
+            0 or "none" = no additional parameters.
         pass_shared: pass-shared jitter (:mod:`.jitter`): True, False or "auto" (on when the
-            images of a pass share a line-time axis and frequencies are given or found).
+            images of a pass share a line-time axis; frequencies given or searched by the
+            adjustment cost, :func:`.jitter.search_frequencies`).
         jitter_frequencies: Hz, a list (every pass) or a dict pass id -> list; None = search.
         sigmas: overrides of :data:`.selfcal.DEFAULT_SIGMAS` (position_m 20, attitude_deg 0.01,
             ap_px 1, coupling_m 2, gcp_xy_m 2, gcp_h_m 1, dem_m 5, jitter_rad 2e-5,
@@ -245,6 +265,11 @@ def adjust_block(
         robust: reject gross observation errors (reported in ``residuals.rejected``).
         max_iter: Gauss-Newton iterations per solve.
         feedback: progress / cancel.
+        variance_components: estimate a variance component per image (weights ``p_i =
+            sigma_0^2 / sigma_i^2``, seed Section V-D; :mod:`.solver`); None = on for blocks
+            of two or more images.
+        compare: also adjust the block with the other model (EGSM <-> RFM affine, same
+            options) and attach it as ``result.other`` (side-by-side report, Figs. 2, 3, 9, 10).
 
     Returns:
         :class:`AdjustmentResult`.
@@ -322,36 +347,26 @@ def adjust_block(
             "dem": None if hsrc is None else str(getattr(hsrc, "path", type(hsrc).__name__))}
     timings: dict[str, float] = {}
     fb.set_progress(2)
+    opts["variance_components"] = variance_components
+    sub_fb = fb.scaled(0, 50) if compare else fb
     if model == "rfm-affine":
         res = _run_rfm(blk, affine, sig, obs_point, obs_w, priors, hsrc, role, first, h0,
-                       sigma_ref, robust, max_iter, fb, timings)
+                       sigma_ref, robust, max_iter, sub_fb, timings, vce=variance_components)
     else:
         res = _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_ref,
-                        robust, max_iter, fb, timings, sensors=sensors, orbit_order=orbit_order,
-                        attitude_order=attitude_order, ccd_segments=ccd_segments,
-                        pass_shared=pass_shared, jitter_frequencies=jitter_frequencies,
-                        max_attitude_order=max_attitude_order)
-    sres, models, init_models, orders, problem_lin, extra = res
+                        robust, max_iter, sub_fb, timings, sensors=sensors,
+                        orbit_order=orbit_order, attitude_order=attitude_order,
+                        ccd_segments=ccd_segments, pass_shared=pass_shared,
+                        jitter_frequencies=jitter_frequencies,
+                        max_attitude_order=max_attitude_order, vce=variance_components)
+    sres, models, init_models, orders, problem, extra = res
     # -- check points: forward intersection with the adjusted models ---------------------------
     X = sres.X.copy()
     is_k = role == "check"
     if np.any(is_k):
-        rows_k = is_k[obs_point]
-
-        def plin(Xc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            r = np.zeros((obs_point.size, 2))
-            Jx = np.zeros((obs_point.size, 2, 3))
-            for li in problem_lin(sres.z, Xc):
-                r[li.obs], Jx[li.obs] = li.r, li.Jx
-            r[~rows_k] = 0.0
-            Jx[~rows_k] = 0.0
-            return r, Jx
-
-        X = intersect_points(plin, X, obs_point)
-        rk = np.zeros((obs_point.size, 2))
-        for li in problem_lin(sres.z, X):
-            rk[li.obs] = li.r
-        sres.residuals[rows_k] = rk[rows_k]
+        rows_k = np.flatnonzero(is_k[obs_point])
+        X, rk = _intersect_rows(problem, sres.z, X, obs_point, rows_k)
+        sres.residuals[rows_k] = rk
     lon, lat, h = ecef_to_geodetic(X[:, 0], X[:, 1], X[:, 2])
     lon, lat, h = np.asarray(lon), np.asarray(lat), np.asarray(h)
     d_enu = np.full((n_pts, 3), np.nan)
@@ -379,12 +394,52 @@ def adjust_block(
         reason=sres.reason, redundancy=sres.redundancy, sensors=sensors, image_sizes=sizes,
         initial_models=init_models, jitter=extra.get("jitter", {}), drops=dict(blk.drops),
         messages=list(blk.messages) + extra.get("messages", []), history=sres.history,
-        timings=timings, options=opts)
+        timings=timings, options=opts,
+        variance_components=extra.get("variance_components", {}),
+        jitter_scan=extra.get("jitter_scan", []), ccd_nodes=extra.get("ccd_nodes", {}))
+    if compare:
+        other_model = "rfm-affine" if model == "egsm" else "egsm"
+        try:
+            out.other = adjust_block(
+                blk, other_model, control=control, affine=affine, orbit_order=orbit_order,
+                attitude_order=attitude_order, ccd_segments=ccd_segments,
+                pass_shared=pass_shared, jitter_frequencies=jitter_frequencies, sigmas=sigmas,
+                dem=dem, robust=robust, max_iter=max_iter,
+                max_attitude_order=max_attitude_order, feedback=fb.scaled(50, 100),
+                variance_components=variance_components)
+        except ConvergenceError as exc:
+            out.other = exc.partial
+            out.messages.append(f"comparison model {other_model}: {exc}")
     fb.set_progress(100)
     if not sres.converged:
         raise ConvergenceError(f"block adjustment ({model}) did not converge: {sres.reason}.",
                                out)
     return out
+
+
+def _intersect_rows(problem: Any, z: np.ndarray, X: np.ndarray, obs_point: np.ndarray,
+                    rows: np.ndarray, n_iter: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Forward-intersect the points of observation ``rows`` with the models at ``z``; returns
+    the updated points (all, ECEF m) and the residuals (px) of those rows."""
+    sub = problem.subset(rows)
+    pts, loc = np.unique(obs_point[rows], return_inverse=True)
+    pos = np.full(obs_point.size, -1)
+    pos[rows] = np.arange(rows.size)
+
+    def plin(Xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Xf = X.copy()
+        Xf[pts] = Xs
+        r = np.zeros((rows.size, 2))
+        Jx = np.zeros((rows.size, 2, 3))
+        for li in sub.linearize(z, Xf, False):
+            r[pos[li.obs]], Jx[pos[li.obs]] = li.r, li.Jx
+        return r, Jx
+
+    Xs = intersect_points(plin, X[pts], loc, n_iter=n_iter)
+    X = X.copy()
+    X[pts] = Xs
+    r, _ = plin(Xs)
+    return X, r
 
 
 def _initial_points(lin_fn: Any, models: dict[str, Any], blk: Block, obs_point: np.ndarray,
@@ -402,11 +457,12 @@ def _initial_points(lin_fn: Any, models: dict[str, Any], blk: Block, obs_point: 
             r[li.obs], Jx[li.obs] = li.r, li.Jx
         return r, Jx
 
-    return intersect_points(plin, X0, obs_point)
+    # a first intersection only (the adjustment refines the points): 1 cm is plenty
+    return intersect_points(plin, X0, obs_point, tol=1e-2)
 
 
 def _run_rfm(blk, affine, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_ref,
-             robust, max_iter, fb, timings):
+             robust, max_iter, fb, timings, vce=None):
     from .rfm_affine import RfmAffineProblem, RpcAffineModel
 
     rpcs = {}
@@ -425,17 +481,24 @@ def _run_rfm(blk, affine, sig, obs_point, obs_w, priors, hsrc, role, first, h0, 
     t = time.perf_counter()
     init = {iid: RpcAffineModel(iid, rpcs[iid], (0.0,) * 6, *sizes[iid]) for iid in rpcs}
     z0 = np.zeros(prob.n_par)
-    X0 = _initial_points(lambda X: prob.linearize(z0, X), init, blk, obs_point, first, h0,
+    X0 = _initial_points(lambda X: prob.linearize(z0, X, False), init, blk, obs_point, first, h0,
                          obs_w)
     timings["initial_points"] = time.perf_counter() - t
     t = time.perf_counter()
     dem_w = (sigma_ref / sig["dem_m"]) ** 2 if hsrc is not None else 0.0
+    ids = list(rpcs)
+    if vce is None:
+        vce = len(ids) >= 2
+    idx = {iid: k for k, iid in enumerate(ids)}
+    vg = np.array([idx.get(i, -1) for i in blk.obs_image]) if vce else None
     sres = solve(prob, X0, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w,
                  tie_mask=role == "tie", robust=robust, max_iter=max_iter, feedback=fb.scaled(
-                     5, 95), raise_on_failure=False)
+                     5, 95), raise_on_failure=False, vce_groups=vg,
+                 vce_local_params=np.full(len(ids), float(prob.n_loc)) if vce else None)
     timings["solve"] = time.perf_counter() - t
     orders = {iid: {"affine_parameters": prob.n_loc} for iid in rpcs}
-    return sres, prob.models(sres.z), init, orders, prob.linearize, {}
+    return sres, prob.models(sres.z), init, orders, prob, {
+        "variance_components": _vce_table(sres, ids)}
 
 
 def _nodes_for(ccd: Any, sname: str, cam: Any) -> list[float] | None:
@@ -456,31 +519,58 @@ def _nodes_for(ccd: Any, sname: str, cam: Any) -> list[float] | None:
 
 def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_ref, robust,
               max_iter, fb, timings, *, sensors, orbit_order, attitude_order, ccd_segments,
-              pass_shared, jitter_frequencies, max_attitude_order):
+              pass_shared, jitter_frequencies, max_attitude_order, vce=None):
+    from . import ccd as ccdmod
     from . import jitter as jt
 
     t = time.perf_counter()
     models = _egsm_models(blk)
     timings["models"] = time.perf_counter() - t
     ids = list(models)
-    ccd_nodes: dict[str, list[float]] = {}
-    ap_off: set[str] = set()
-    for sname in sorted(set(sensors.values())):
-        cam = next(models[i].camera for i in ids if sensors[i] == sname)
-        nodes = _nodes_for(ccd_segments, sname, cam)
-        if nodes is not None:
-            ccd_nodes[sname] = nodes
-            spec = ccd_segments.get(sname) if isinstance(ccd_segments, dict) else ccd_segments
-            if spec in ("none", 0):
-                ap_off.add(sname)
-    po = {i: int(1 if orbit_order is None else orbit_order) for i in ids}
+    messages: list[str] = []
+    # -- pass-shared jitter: which passes, which frequencies ------------------------------------
+    groups = jt.pass_groups(models)
+    if pass_shared is True and not groups:
+        raise InputError("pass_shared=True needs images of one pass sharing a line-time axis "
+                         "(EGSM t0/dt and pass_id); none found.")
+    use_jit = pass_shared in (True, "auto") and bool(groups)
+    given: JitterSpec | None = None
+    if use_jit and jitter_frequencies is not None:
+        fr = jitter_frequencies if isinstance(jitter_frequencies, dict) else {
+            g: list(jitter_frequencies) for g in groups}
+        given = JitterSpec({g: [float(f) for f in fr.get(g, [])] for g in groups if fr.get(g)})
+        use_jit = bool(given.frequencies)
+    # -- orders: the paper's per-image model (position 1, attitude 2 raised by 2) or, with the
+    # pass-shared jitter, constant per-image offsets (raised by 1 while residuals ask for it)
+    step = 1 if use_jit else 2
+    po = {i: int((0 if use_jit else 1) if orbit_order is None else orbit_order) for i in ids}
     adaptive = attitude_order is None
     if isinstance(attitude_order, dict):
         ao = {i: int(attitude_order.get(i, 2)) for i in ids}
     else:
-        ao = {i: int(2 if attitude_order is None else attitude_order) for i in ids}
+        ao = {i: int((0 if use_jit else 2) if attitude_order is None else attitude_order)
+              for i in ids}
+    # -- CCD segments ---------------------------------------------------------------------------
+    ccd_nodes: dict[str, list[float]] = {}
+    ap_off: set[str] = set()
+    detect: list[str] = []
+    for sname in sorted(set(sensors.values())):
+        cam = next(models[i].camera for i in ids if sensors[i] == sname)
+        spec = ccd_segments.get(sname, "auto") if isinstance(ccd_segments, dict) else \
+            ccd_segments
+        nodes = _nodes_for(ccd_segments, sname, cam)
+        if nodes is not None:
+            ccd_nodes[sname] = nodes
+            if spec in ("none", 0):
+                ap_off.add(sname)
+        elif spec in ("auto", None) and len(cam.segments) == 1:
+            detect.append(sname)
     dem_w = (sigma_ref / sig["dem_m"]) ** 2 if hsrc is not None else 0.0
-    messages: list[str] = []
+    img_index = {iid: k for k, iid in enumerate(ids)}
+    obs_img_idx = np.array([img_index.get(i, -1) for i in blk.obs_image])
+    if vce is None:
+        vce = len(ids) >= 2
+    tie = role == "tie"
 
     def build(ao_: dict[str, int], jspec: JitterSpec | None) -> EgsmProblem:
         p = EgsmProblem(models, blk.obs_image, blk.obs_sample, blk.obs_line, sensors,
@@ -488,64 +578,103 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
                         jitter=jspec)
         p.bind(obs_point)
         p.set_weights(sigma_ref)
-        if ap_off:
-            for sname in ap_off:  # no AP: pin them with a very strong prior
-                k0 = p.off_ap[sname]
-                n_ap = len(p.cameras[sname].segments) * 2 * (p.ap_order + 1)
-                p.prior_w[k0:k0 + n_ap] = 1e12
+        for sname in ap_off:  # no AP: pin them with a very strong prior
+            k0 = p.off_ap[sname]
+            n_ap = len(p.cameras[sname].segments) * 2 * (p.ap_order + 1)
+            p.prior_w[k0:k0 + n_ap] = 1e12
         return p
 
-    # pass-shared jitter: which passes, which frequencies
-    jspec = None
-    use_jit = False
-    groups = jt.pass_groups(models)
-    if pass_shared in (True, "auto") and groups:
-        if jitter_frequencies is not None:
-            fr = jitter_frequencies if isinstance(jitter_frequencies, dict) else {
-                g: list(jitter_frequencies) for g in groups}
-            jspec = JitterSpec({g: [float(f) for f in fr.get(g, [])] for g in groups
-                                if fr.get(g)})
-            use_jit = bool(jspec.frequencies)
-        else:
-            use_jit = True  # frequencies searched below
-    elif pass_shared is True and not groups:
-        raise InputError("pass_shared=True needs images of one pass sharing a line-time axis "
-                         "(EGSM t0/dt and pass_id); none found.")
+    n_it = [0]
+
+    def run(p: EgsmProblem, X_: np.ndarray, prev: tuple[EgsmProblem, Any] | None = None,
+            iters: int = max_iter, use_vce: bool = False, fbk: Any = None,
+            **kw: Any) -> Any:
+        p.set_reference_points(X_)
+        z0 = rej0 = None
+        if prev is not None:
+            z0 = p.transfer(prev[1].z, prev[0])
+            rej0 = prev[1].rejected & np.all(np.isfinite(prev[1].residuals), axis=1)
+        vg = obs_img_idx if use_vce else None
+        t_s = time.perf_counter()
+        r = solve(p, X_, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w, tie_mask=tie,
+                  max_iter=iters, z0=z0, rejected0=rej0, feedback=fbk,
+                  raise_on_failure=False, vce_groups=vg,
+                  vce_local_params=p.own_parameters() if use_vce else None,
+                  **{"robust": robust, **kw})
+        n_it[0] += r.iterations
+        timings["solve"] = timings.get("solve", 0.0) + time.perf_counter() - t_s
+        return r
+
     t = time.perf_counter()
-    prob = build(ao, None)
+    prob = build(ao, given)
     z0 = np.zeros(prob.n_par)
-    X = _initial_points(lambda X_: prob.linearize(z0, X_), models, blk, obs_point, first, h0,
-                        obs_w)
+    X = _initial_points(lambda X_: prob.linearize(z0, X_, False), models, blk, obs_point, first,
+                        h0, obs_w)
     timings["initial_points"] = time.perf_counter() - t
     t = time.perf_counter()
-    sres = None
-    total_it = 0
-    if use_jit and jspec is None:
-        prob.set_reference_points(X)
-        sres = solve(prob, X, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w,
-                     tie_mask=role == "tie", robust=robust, max_iter=max_iter,
-                     raise_on_failure=False)
-        total_it += sres.iterations
-        X = sres.X
-        found = jt.find_frequencies(prob, sres, obs_point, groups, blk, models)
-        messages.extend(found.pop("_messages", []))
-        jspec = JitterSpec({g: f for g, f in found.items() if f})
-        use_jit = bool(jspec.frequencies)
-        if not use_jit:
+    searching = use_jit and given is None
+    first_is_final = not (detect or searching or adaptive)
+    sres = run(prob, X, use_vce=bool(vce) and first_is_final, fbk=fb.scaled(5, 40))
+    # -- CCD joints from the residuals (single-segment cameras, e.g. recovered from RPCs) ------
+    # -- jitter frequencies by the adjustment cost ----------------------------------------------
+    t = time.perf_counter()
+    jspec = given
+    jit_table: list[dict[str, float]] = []
+    if use_jit and given is None:
+        state = {"prob": prob, "sres": sres}
+        span = max(float(np.ptp(np.concatenate([models[i].line_time(
+            np.array([0.0, models[i].height])) for i in grp]))) for grp in groups.values())
+
+        def spec_of(freqs: list[float]) -> JitterSpec:
+            return JitterSpec({g: list(freqs) for g in groups})
+
+        def cost_of(freqs: list[float]) -> float:
+            fb.check_cancel()
+            p = build(ao, spec_of(freqs))
+            r = run(p, state["sres"].X, (state["prob"], state["sres"]), iters=1, robust=False,
+                    predict_only=True)
+            return float(r.cost)
+
+        def spectrum_of(freqs: list[float], grid: np.ndarray) -> np.ndarray:
+            if freqs and list(state["prob"].jitter.frequencies.get(
+                    next(iter(groups)), [])) != list(freqs):
+                p = build(ao, spec_of(freqs))
+                r = run(p, state["sres"].X, (state["prob"], state["sres"]))
+                state.update(prob=p, sres=r)
+            return jt.residual_spectrum(state["sres"], blk, models, groups, grid)
+
+        # fringe spacing: 1 / (largest time between image centres of a pass); f_low: 1.5 /
+        # shortest image duration
+        gaps, durs = [], []
+        for grp in groups.values():
+            tc = [float(models[i].line_time(np.array([0.5 * models[i].height]))[0]) for i in grp]
+            gaps.append(float(np.ptp(tc)))
+            durs.extend(abs(models[i].height * models[i].dt) for i in grp)
+        fringe = 1.0 / max(max(gaps), 1e-3)
+        f_low = min(1.5 / max(min(durs), 1e-3), jt.F_MAX)
+        del f_low  # a low-frequency grid scan (f_low=...) finds nothing the spectrum misses
+        freqs, msgs, jit_table = jt.search_frequencies(
+            cost_of, spectrum_of, span, float(sres.cost), float(sres.sigma0), fringe_hz=fringe)
+        messages.extend(msgs)
+        if freqs:
+            jspec = spec_of(freqs)
+            if list(state["prob"].jitter.frequencies.get(next(iter(groups)), [])) == freqs:
+                prob, sres = state["prob"], state["sres"]
+        else:
+            use_jit = False
             messages.append("pass-shared jitter: no significant frequency found")
-    if use_jit:
-        adaptive = False
+    timings["jitter_search"] = time.perf_counter() - t
+    # -- adaptive orders and the final (variance-component) solve --------------------------------
+    t = time.perf_counter()
     rounds = 6 if adaptive else 1
     for rnd in range(rounds):
         fb.check_cancel()
-        prob = build(ao, jspec if use_jit else None)
-        prob.set_reference_points(X)
-        sres = solve(prob, X, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w,
-                     tie_mask=role == "tie", robust=robust, max_iter=max_iter,
-                     feedback=fb.scaled(5 + 85 * rnd / rounds, 5 + 85 * (rnd + 1) / rounds),
-                     raise_on_failure=False)
-        total_it += sres.iterations
-        X = sres.X
+        if not first_is_final:
+            p = build(ao, jspec if use_jit else None)
+            sres = run(p, sres.X, (prob, sres), use_vce=bool(vce),
+                       fbk=fb.scaled(40 + 55 * rnd / rounds, 40 + 55 * (rnd + 1) / rounds))
+            prob = p
+        first_is_final = False
         if not adaptive:
             break
         raised = []
@@ -555,20 +684,63 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
             idx = st.systematic_index(blk.obs_line[m], sres.residuals[m], 0.0,
                                       float(models[iid].height), sres.sigma0)
             if idx > 1.5 and ao[iid] < max_attitude_order:
-                ao[iid] = min(ao[iid] + 2, max_attitude_order)
+                ao[iid] = min(ao[iid] + step, max_attitude_order)
                 raised.append(f"{iid}->{ao[iid]} (chi2/dof {idx:.1f})")
         if not raised:
             break
         messages.append(f"attitude orders raised: {', '.join(raised)}")
-    timings["solve"] = time.perf_counter() - t
-    assert sres is not None
-    sres.iterations = total_it
+    timings["orders"] = time.perf_counter() - t
+    # -- CCD joints from the residuals (single-segment cameras, e.g. recovered from RPCs) ------
+    t = time.perf_counter()
+    pending = list(detect)
+    for _round in range(8):
+        if not pending:
+            break
+        fb.check_cancel()
+        used = ~sres.rejected
+        added = []
+        for sname in list(pending):
+            cam = prob.cameras[sname]
+            m = used & np.isin(blk.obs_image, [i for i in ids if sensors[i] == sname])
+            _, stats = ccdmod.detect_joints(blk.obs_sample[m], sres.residuals[m],
+                                            float(cam.width))
+            old = ccd_nodes.get(sname, [])
+            new = [(j, c) for j, c in stats if all(abs(j - o) > 1.0 for o in old)]
+            if not new:
+                pending.remove(sname)
+                continue
+            j, c = max(new, key=lambda jc: jc[1])
+            ccd_nodes[sname] = sorted(old + [j])
+            added.append(f"{sname} {j:.0f} px (chi2 {c:.0f})")
+        if not added:
+            break
+        messages.append("CCD joint(s) detected from the residuals: " + ", ".join(added))
+        p2 = build(ao, given)
+        sres = run(p2, sres.X, (prob, sres), use_vce=bool(vce))
+        prob = p2
+    for sname in detect:
+        if sname not in ccd_nodes:
+            messages.append(f"CCD segments of {sname}: no joint found in the residuals")
+    timings["ccd_detection"] = time.perf_counter() - t
+    sres.iterations = n_it[0]
     orders = {i: {"position_order": po[i], "attitude_order": ao[i],
                   "ccd_segments": len(prob.cameras[sensors[i]].segments)} for i in ids}
     extra: dict[str, Any] = {"messages": messages}
     if use_jit and jspec is not None:
         extra["jitter"] = jt.describe(prob, sres.z)
-    return sres, prob.adjusted_models(sres.z), models, orders, prob.linearize, extra
+    extra["jitter_scan"] = jit_table
+    extra["variance_components"] = _vce_table(sres, ids)
+    extra["ccd_nodes"] = {s: list(v) for s, v in ccd_nodes.items()}
+    return sres, prob.adjusted_models(sres.z), models, orders, prob, extra
+
+
+def _vce_table(sres: Any, ids: list[str]) -> dict[str, dict[str, float]]:
+    """Per image: weight factor and a posteriori sigma (px) of the variance components."""
+    if sres.weight_factors is None:
+        return {}
+    return {iid: {"weight_factor": float(sres.weight_factors[k]),
+                  "sigma_px": float(sres.group_sigma[k]) if sres.group_sigma is not None
+                  else math.nan} for k, iid in enumerate(ids)}
 
 
 def residuals_csv(res: AdjustmentResult) -> str:

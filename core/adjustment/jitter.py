@@ -9,11 +9,12 @@ t) + d_j cos(2 pi f_j t)`` (roll/pitch/yaw axes of each image's sensor frame, ``
 :class:`~egsm.core.egsm.model.PeriodicTerm` (exact to first order). The per-image attitude
 polynomials stay low order (2).
 
-Frequencies: given, or found from the residual spectrum of a per-image adjustment (a Lomb-
-Scargle periodogram of the residual angles ``res / f`` on the pass time axis; roll from the
-sample residuals, pitch from the line residuals), refined by the adjustment cost on a fine
-grid around each peak (side lobes of the gapped time series are close: the best peak must win
-on the cost, its margin is reported).
+Frequencies: given, or searched (:func:`search_frequencies`): the residual spectrum of the
+adjustment without the term (a Lomb-Scargle periodogram of the residual angles ``res / f`` on
+the pass time axes) gives the envelope, the adjustment cost decides between its fringes (side
+lobes of the gapped time series are only 0.5-2% worse in cost: every candidate is scored by a
+Gauss-Newton step of the whole adjustment, the best is refined by a parabola, its margin over
+the runner-up is reported). The frequencies are common to the passes of a block (one platform).
 """
 
 from __future__ import annotations
@@ -22,9 +23,6 @@ import math
 from typing import Any
 
 import numpy as np
-
-from .selfcal import JitterSpec
-from .solver import solve
 
 #: Frequency search range (Hz) and the most frequencies per pass.
 F_MIN, F_MAX, MAX_TERMS = 0.05, 5.0, 3
@@ -49,53 +47,6 @@ def _periodogram(t: np.ndarray, y: np.ndarray, freqs: np.ndarray) -> np.ndarray:
     return lombscargle(t, y, 2 * math.pi * freqs, precenter=False, normalize=True)
 
 
-def find_frequencies(prob: Any, sres: Any, obs_point: np.ndarray, groups: dict[str, list[str]],
-                     blk: Any, models: dict[str, Any]) -> dict[str, Any]:
-    """Frequencies per pass from the residual spectrum, refined by the adjustment cost."""
-    msgs: list[str] = []
-    out: dict[str, Any] = {}
-    used = ~sres.rejected
-    for g, ids in groups.items():
-        ts, ys = [], []
-        for iid in ids:
-            m = (blk.obs_image == iid) & used
-            mod = models[iid]
-            ts.append(mod.line_time(blk.obs_line[m]))
-            ys.append(sres.residuals[m] / mod.camera.focal_length)
-        t = np.concatenate(ts)
-        y = np.concatenate(ys)
-        span = float(np.ptp(t))
-        df = 1.0 / (8.0 * max(span, 1.0))
-        freqs = np.arange(F_MIN, F_MAX, df)
-        power = _periodogram(t, y[:, 0], freqs) + _periodogram(t, y[:, 1], freqs)
-        k = int(np.argmax(power))
-        # local maxima ranked
-        lm = np.flatnonzero((power[1:-1] > power[:-2]) & (power[1:-1] >= power[2:])) + 1
-        lm = lm[np.argsort(power[lm])[::-1]][:4]
-        out[g] = [float(freqs[k])]
-        msgs.append(f"pass {g}: residual spectrum peaks at "
-                    + ", ".join(f"{freqs[i]:.4f} Hz ({power[i]:.2f})" for i in lm))
-    out["_messages"] = msgs
-    return out
-
-
-def refine_by_cost(build: Any, X: np.ndarray, obs_point: np.ndarray, obs_w: np.ndarray,
-                   priors: Any, g: str, base: dict[str, list[float]], candidates: np.ndarray,
-                   **kw: Any) -> tuple[float, list[tuple[float, float]]]:
-    """Adjustment cost (sigma0) of each candidate frequency added to pass ``g``; the best one."""
-    scores = []
-    for f in candidates:
-        fr = {k: list(v) for k, v in base.items()}
-        fr.setdefault(g, []).append(float(f))
-        p = build(JitterSpec(fr))
-        p.set_reference_points(X)
-        r = solve(p, X, obs_point, obs_w, priors, robust=False, max_iter=6,
-                  raise_on_failure=False, **kw)
-        scores.append((float(f), r.sigma0))
-    best = min(scores, key=lambda s: s[1])
-    return best[0], scores
-
-
 def describe(prob: Any, z: np.ndarray) -> dict[str, Any]:
     """The adjusted pass-shared jitter: per pass and frequency, body-axis amplitudes (rad) and
     phases (rad) of ``A sin(2 pi f t + phase)``."""
@@ -113,3 +64,108 @@ def describe(prob: Any, z: np.ndarray) -> dict[str, Any]:
                               "phase_rad": math.atan2(b, a), "sin_rad": a, "cos_rad": b})
         out[g] = terms
     return out
+
+
+def residual_spectrum(sres: Any, blk: Any, models: dict[str, Any],
+                      groups: dict[str, list[str]], freqs: np.ndarray) -> np.ndarray:
+    """Lomb-Scargle power of the residual angles (sample and line residuals / f) on the pass
+    time axes, summed over the passes and both components, at ``freqs`` (Hz)."""
+    used = ~sres.rejected
+    power = np.zeros(freqs.size)
+    for ids in groups.values():
+        ts, ys = [], []
+        for iid in ids:
+            m = (blk.obs_image == iid) & used
+            mod = models[iid]
+            ts.append(mod.line_time(blk.obs_line[m]))
+            ys.append(sres.residuals[m] / mod.camera.focal_length)
+        t = np.concatenate(ts)
+        y = np.concatenate(ys)
+        power += _periodogram(t, y[:, 0], freqs) + _periodogram(t, y[:, 1], freqs)
+    return power
+
+
+def _local_maxima(p: np.ndarray) -> np.ndarray:
+    lm = np.flatnonzero((p[1:-1] > p[:-2]) & (p[1:-1] >= p[2:])) + 1
+    return lm[np.argsort(p[lm])[::-1]]
+
+
+def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: float,
+                       sigma0: float, *, f_min: float = F_MIN, f_max: float = F_MAX,
+                       max_terms: int = MAX_TERMS, min_gain: float = 30.0,
+                       f_low: float | None = None, fringe_hz: float | None = None
+                       ) -> tuple[list[float], list[str], list[dict[str, float]]]:
+    """Greedy search of the pass-shared jitter frequencies by the adjustment cost.
+
+    Per term: the residual spectrum of the current model (``spectrum_of(found, freqs)``) gives
+    the envelope; the cost (``cost_of(found + [f])``: the predicted cost after one Gauss-Newton
+    step from the current solution) is evaluated at the spectrum's local maxima around its
+    three strongest peaks (the fringes of the gapped time axis, ~1 / (time between the images)
+    apart, differ by only 0.5-2% in cost) and on a grid of a third of a fringe (``fringe_hz``)
+    below ``f_low`` (periods longer than an image), the best is refined by a parabola through
+    its neighbours, and accepted when it lowers the cost by more than ``min_gain`` sigma0^2
+    (the 6 sine/cosine coefficients of a term are worth ~6 sigma0^2 on noise alone). The
+    margin of the best peak over the runner-up (relative cost difference) is reported.
+
+    Returns (frequencies Hz, messages, scan table rows).
+    """
+    found: list[float] = []
+    msgs: list[str] = []
+
+    def fringe_hz_or(d: float) -> float:
+        return 0.5 * fringe_hz if fringe_hz else 2.0 * d
+
+    table: list[dict[str, float]] = []
+    df = 1.0 / (8.0 * max(span_s, 1.0))
+    grid = np.arange(f_min, f_max, df)
+    cur = cost0
+    s2 = max(sigma0, 1e-12) ** 2
+    for _term in range(max_terms):
+        p = spectrum_of(found, grid)
+        lm = _local_maxima(p)
+        if lm.size == 0:
+            break
+        # candidates: local maxima within +-0.15 Hz of the three strongest peaks, and a grid
+        # of a third of a fringe below f_low (periods longer than an image: the per-image
+        # offsets absorb most of such a term, its residual spectrum is no guide)
+        cand: list[float] = []
+        for k in lm[:3]:
+            near = lm[np.abs(grid[lm] - grid[k]) <= 0.15]
+            cand.extend(float(grid[i]) for i in near[np.argsort(p[near])[::-1]][:5])
+        if f_low is not None and fringe_hz is not None:
+            cand.extend(np.arange(f_min, f_low, fringe_hz / 3.0).tolist())
+        cand = sorted(c for c in set(cand) if all(abs(c - f) > fringe_hz_or(df) for f in found))
+        costs = {f: cost_of(found + [f]) for f in cand}
+        ranked = sorted(costs.items(), key=lambda kv: kv[1])
+        f_best, c_best = ranked[0]
+        # refine: parabola through a quarter-fringe grid around the best
+        h = 2.0 * df
+        cm, cp = cost_of(found + [f_best - h]), cost_of(found + [f_best + h])
+        den = cm - 2.0 * c_best + cp
+        if den > 0:
+            shift = 0.5 * h * (cm - cp) / den
+            if abs(shift) < h:
+                f_ref = f_best + shift
+                c_ref = cost_of(found + [f_ref])
+                if c_ref < c_best:
+                    f_best, c_best = f_ref, c_ref
+        # runner-up: the best candidate on another fringe (more than half a fringe away)
+        others = [kv for kv in ranked if abs(kv[0] - f_best) > fringe_hz_or(df)]
+        f_next = others[0][0] if others else math.nan
+        margin = (others[0][1] - c_best) / max(c_best, 1e-300) if others else math.inf
+        gain = (cur - c_best) / s2
+        for f, c in ranked:
+            table.append({"term": len(found) + 1, "frequency_hz": f, "cost": c})
+        if gain < min_gain:
+            msgs.append(f"pass-shared jitter: no further term (best {f_best:.4f} Hz would lower "
+                        f"the cost by {gain:.1f} sigma0^2 only)")
+            break
+        found.append(float(f_best))
+        msgs.append(f"pass-shared jitter term {len(found)}: {f_best:.4f} Hz, cost gain "
+                    f"{gain:.0f} sigma0^2, margin over the next peak ({f_next:.4f} Hz) "
+                    f"{100 * margin:.2f}% of the cost")
+        if margin < 1e-3:
+            msgs.append(f"warning: the best jitter peak {f_best:.4f} Hz wins by less than 0.1% "
+                        "of the cost; give jitter_frequencies if the platform's are known")
+        cur = c_best
+    return found, msgs, table

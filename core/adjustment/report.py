@@ -184,15 +184,75 @@ def _section(rep: HtmlReport, res: Any) -> None:
     if fa is not None:
         rep.figure(fa, caption="Recovered attitude perturbation (adjusted - initial, mean "
                                "removed, px of image effect; cf. seed Fig. 10)")
+    if getattr(res, "variance_components", None):
+        rep.table(["image", "weight factor", "a posteriori sigma (px)"],
+                  [[iid, v["weight_factor"], v["sigma_px"]]
+                   for iid, v in res.variance_components.items()],
+                  caption="Variance components per image (p_i = sigma_0^2 / sigma_i^2)")
+    if res.jitter:
+        rows = [[g, t["frequency_hz"], t["axis"], t["amplitude_rad"] * 1e6, t["phase_rad"]]
+                for g, terms in res.jitter.items() for t in terms]
+        rep.table(["pass", "frequency (Hz)", "axis", "amplitude (urad)", "phase (rad)"], rows,
+                  caption="Pass-shared jitter (body axes, A sin(2 pi f t + phase))")
     if res.messages:
         rep.heading("Messages", 3)
         for m in res.messages:
             rep.paragraph(m, note=True)
 
 
+def _comparison_figure(res: Any, other: Any, coord: str) -> Any:
+    """Binned mean residuals of both models per image, overlaid (solid: ``res``, dashed:
+    ``other``), along the CCD line (``coord="sample"``) or the flight line."""
+    ids = [i for i in res.models if i in other.models]
+    fig = new_figure(figsize=(9, 1.6 * len(ids) + 0.6))
+    for k, iid in enumerate(ids):
+        ax = fig.add_subplot(len(ids), 1, k + 1)
+        for rr, ls in ((res, "-"), (other, "--")):
+            r = rr.residuals
+            m = (r.image_id == iid) & ~r.rejected & (r.role != "check")
+            w, h = rr.image_sizes.get(iid, (None, None))
+            x = r.sample[m] if coord == "sample" else r.line[m]
+            hi = float((w if coord == "sample" else h) or (np.max(x) if x.size else 1.0))
+            for comp, col, lab in ((r.sample_res, "tab:blue", "sample"),
+                                   (r.line_res, "tab:red", "line")):
+                c, mean, cnt = binned_means(x, comp[m], 0.0, hi, N_BINS)
+                ax.plot(c, np.where(cnt > 0, mean, np.nan), color=col, ls=ls, marker=".",
+                        label=f"{rr.model} {lab}")
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.set_ylabel(f"{iid}\npx", fontsize=7)
+        ax.tick_params(labelsize=7)
+        if k == 0:
+            ax.legend(fontsize=6, loc="upper right", ncol=2)
+    fig.axes[-1].set_xlabel(f"{coord} (px)")
+    return fig
+
+
+def _comparison(rep: HtmlReport, res: Any, other: Any) -> None:
+    rep.heading(f"Side by side: {res.model} vs {other.model}")
+    rows = []
+    for rr in (res, other):
+        s = rr.summary()
+        rows.append([rr.model, rr.sigma0, s["median_residual_px"], s["n_rejected"],
+                     rr.check_stats["XY"]["rmse"], rr.check_stats["Z"]["rmse"],
+                     rr.check_stats["XY"]["n"]])
+    rep.table(["model", "sigma0 (px)", "median |v| (px)", "rejected", "check RMSE XY (m)",
+               "check RMSE Z (m)", "check points"], rows,
+              caption="Both models on the same observations and control")
+    rep.figure(_comparison_figure(res, other, "sample"),
+               caption=f"Mean residuals along the CCD line, {res.model} (solid) and "
+                       f"{other.model} (dashed) (cf. seed Figs. 2, 3, 9)")
+    rep.figure(_comparison_figure(res, other, "line"),
+               caption=f"Mean residuals along the flight line, {res.model} (solid) and "
+                       f"{other.model} (dashed) (cf. seed Figs. 2, 3, 9)")
+
+
 def write_report(res: Any, path: str, *, other: Any = None) -> str:
-    """The HTML report of ``res`` (and ``other`` after it, for side-by-side comparison)."""
-    rep = HtmlReport("egsm block adjustment", subtitle=res.model)
+    """The HTML report of ``res``; with ``other`` (e.g. the RFM affine baseline) a side-by-side
+    comparison (table, overlaid residual curves) first, then each model's own section."""
+    rep = HtmlReport("egsm block adjustment", subtitle=res.model if other is None else
+                     f"{res.model} vs {other.model}")
+    if other is not None:
+        _comparison(rep, res, other)
     _section(rep, res)
     if other is not None:
         _section(rep, other)

@@ -134,13 +134,13 @@ class RfmAffineProblem:
         return {iid: RpcAffineModel(iid, self.rpcs[iid], tuple(self.coef(z, k).tolist()),
                                     *self.sizes[iid]) for k, iid in enumerate(self.image_ids)}
 
-    def linearize(self, z: np.ndarray, X: np.ndarray, *, obs: dict[str, np.ndarray] | None = None
-                  ) -> list[ImageLin]:
-        """Per-image residuals (px) and Jacobians."""
+    def linearize(self, z: np.ndarray, X: np.ndarray, jac: bool = True, *,
+                  obs: dict[str, np.ndarray] | None = None) -> list[ImageLin]:
+        """Per-image residuals (px) and Jacobians (``jac=False``: point Jacobians only)."""
         out = []
         rows_d = obs or self.rows
         for k, iid in enumerate(self.image_ids):
-            rows = rows_d[iid]
+            rows = rows_d.get(iid, np.zeros(0, int))
             if rows.size == 0:
                 continue
             Xi = X[self.obs_point[rows]]
@@ -180,6 +180,21 @@ class RfmAffineProblem:
             J = J * self.scale[None, None, :]
             out.append(ImageLin(rows, r, J, Jx, np.arange(k * self.n_loc, (k + 1) * self.n_loc)))
         return out
+
+    def subset(self, rows: np.ndarray) -> Any:
+        """The same problem on the observation rows ``rows`` only (global row indices)."""
+        rows = np.asarray(rows, int)
+        sel = {iid: np.intersect1d(r, rows) for iid, r in self.rows.items()}
+        outer = self
+
+        class _Sub:
+            n_par = outer.n_par
+
+            def linearize(self, z: np.ndarray, X: np.ndarray, jac: bool = True
+                          ) -> list[ImageLin]:
+                return outer.linearize(z, X, jac, obs=sel)
+
+        return _Sub()
 
     def bind_obs(self, sample: np.ndarray, line: np.ndarray) -> None:
         """Attach the measured coordinates of every observation row."""

@@ -52,15 +52,22 @@ DEFAULT_SIGMAS = {
 }
 
 
-def _dR(a: np.ndarray, h: float = 1e-6) -> list[np.ndarray]:
-    """d rotation_matrix / d (roll, pitch, yaw) at angles a (n, 3): three (n, 3, 3)."""
-    out = []
-    for m in range(3):
-        e = np.zeros(3)
-        e[m] = h
-        rp = rotation_matrix(*(a + e).T)
-        rm = rotation_matrix(*(a - e).T)
-        out.append((rp - rm) / (2 * h))
+def _chebvander_deriv(u: np.ndarray, order: int) -> np.ndarray:
+    """(n, order + 1) derivatives d T_k(u) / du of the Chebyshev polynomials."""
+    out = np.zeros((u.size, order + 1))
+    for k in range(1, order + 1):
+        e = np.zeros(k + 1)
+        e[k] = 1.0
+        out[:, k] = C.chebval(u, C.chebder(e))
+    return out
+
+
+def _rows_times(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` for stacks (n, 2, 3) @ (n, 3, 3) (row-wise broadcasting, faster than einsum)."""
+    out = np.empty((A.shape[0], 2, 3))
+    for i in range(2):
+        out[:, i, :] = (A[:, i, 0, None] * B[:, 0, :] + A[:, i, 1, None] * B[:, 1, :]
+                        + A[:, i, 2, None] * B[:, 2, :])
     return out
 
 
@@ -145,6 +152,11 @@ class EgsmProblem:
         jitter: JitterSpec | None = None,
         ap_order: int = 2,
     ) -> None:
+        self._obs = (np.asarray(obs_image), np.asarray(obs_sample, float),
+                     np.asarray(obs_line, float))
+        self._args = (models, sensors, dict(pos_order=pos_order, att_order=att_order,
+                                            ccd_nodes=ccd_nodes, sigmas=sigmas, jitter=jitter,
+                                            ap_order=ap_order))
         self.sig = {**DEFAULT_SIGMAS, **(sigmas or {})}
         self.sp = float(self.sig["position_m"])
         self.sa = math.radians(float(self.sig["attitude_deg"]))
@@ -218,17 +230,37 @@ class EgsmProblem:
         m = im.model
         cam = resegment(m.camera, self.nodes[self.sensor_names[im.sensor]])
         im.cache["camera"] = cam
-        for tag, lines in (("0", im.l), ("1", im.l + 1.0)):
-            u = m.normalised_line(lines)
-            c = im.cache
-            c["P" + tag] = C.chebval(u, m.orbit).T
-            c["Ro" + tag] = m.orbital_rotation(lines)
-            c["a" + tag] = m.attitude_angles(lines)
-            c["pc" + tag] = C.chebval(u, m.position_correction).T
-            c["Tp" + tag] = C.chebvander(u, im.pos_order)
-            c["Ta" + tag] = C.chebvander(u, im.att_order)
-            if im.pass_key is not None:
-                c["t" + tag] = m.line_time(lines)
+        c = im.cache
+        # rows sorted by CCD segment: every segment group is a contiguous slice (views)
+        order = np.argsort(cam.segment_index(im.s), kind="stable")
+        im.obs, im.s, im.l = im.obs[order], im.s[order], im.l[order]
+        # acquisition line of each observation (per-detector line delay of the EGSM)
+        delay = m.line_delay_px(im.s) if getattr(m, "line_delay", ()) else np.zeros(im.s.size)
+        c["ddelay"] = (m.line_delay_px(im.s + 0.5) - m.line_delay_px(im.s - 0.5)
+                       if getattr(m, "line_delay", ()) else np.zeros(im.s.size))
+        lines = im.l + delay
+        u = m.normalised_line(lines)
+        c["P"] = C.chebval(u, m.orbit).T
+        c["Ro"] = m.orbital_rotation(lines)
+        c["a"] = m.attitude_angles(lines)
+        c["pc"] = C.chebval(u, m.position_correction).T
+        c["Tp"] = C.chebvander(u, im.pos_order)
+        c["Ta"] = C.chebvander(u, im.att_order)
+        # line derivatives (per line) of the fixed parts (central differences of +-0.5 line)
+        # and of the Chebyshev bases (analytic)
+        lp, lm = lines + 0.5, lines - 0.5
+        c["dP"] = m.orbit_position(lp) - m.orbit_position(lm)
+        c["dRo"] = m.orbital_rotation(lp) - m.orbital_rotation(lm)
+        c["da"] = m.attitude_angles(lp) - m.attitude_angles(lm)
+        c["dpc"] = m.position_offset(lp) - m.position_offset(lm)
+        c["dTp"] = _chebvander_deriv(u, im.pos_order) / m.line_half
+        c["dTa"] = _chebvander_deriv(u, im.att_order) / m.line_half
+        if im.pass_key is not None:
+            t = m.line_time(lines)
+            om = 2.0 * math.pi * np.asarray(self.jitter.frequencies[im.pass_key])[None, :]
+            w = om * t[:, None]
+            c["sc"] = np.stack([np.sin(w), np.cos(w)], axis=2)  # (n, n_f, 2)
+            c["dsc"] = np.stack([np.cos(w), -np.sin(w)], axis=2) * (om * m.dt)[:, :, None]
         seg = cam.segment_index(im.s)
         mids = np.array([sg.mid for sg in cam.segments])
         halfs = np.array([sg.half for sg in cam.segments])
@@ -237,154 +269,281 @@ class EgsmProblem:
         # derivative of the base deformation along s (for M = dF/ds)
         ex, ey = cam.deformation(im.s + 0.5)
         fx, fy = cam.deformation(im.s - 0.5)
-        im.cache.update(seg=seg, q=q, dx0=dx0, dy0=dy0, ddx0=ex - fx, ddy0=ey - fy,
-                        halfs=halfs[seg], nseg=len(cam.segments), cam=cam)
+        nap = self.ap_order + 1
+        V = np.vander(q, nap, increasing=True)
+        dV = np.zeros_like(V)
+        for k in range(1, nap):
+            dV[:, k] = k * q ** (k - 1) / halfs[seg]
+        nseg = len(cam.segments)
+        # observation groups: one per CCD segment (its own additional parameters)
+        sname = self.sensor_names[im.sensor]
+        npos, natt = 3 * (im.pos_order + 1), 3 * (im.att_order + 1)
+        base = [np.arange(im.off_pos, im.off_pos + npos), np.arange(im.off_att, im.off_att + natt)]
+        jit = []
+        if im.pass_key is not None:
+            k0 = self.off_jit[im.pass_key]
+            jit = [np.arange(k0, k0 + len(self.jitter.frequencies[im.pass_key]) * 2
+                             * len(self.jitter.axes))]
+        groups = []
+        bounds = np.searchsorted(seg, np.arange(nseg + 1))
+        for g in range(nseg):
+            rows = slice(int(bounds[g]), int(bounds[g + 1]))
+            if bounds[g + 1] == bounds[g]:
+                continue
+            a0 = self.off_ap[sname] + g * 2 * nap
+            groups.append((rows, np.concatenate(base + [np.arange(a0, a0 + 2 * nap)] + jit)))
+        c.update(seg=seg, q=q, dx0=dx0, dy0=dy0, ddx0=ex - fx, ddy0=ey - fy, V=V, dV=dV,
+                 halfs=halfs[seg], nseg=nseg, cam=cam, groups=groups)
 
-    def _angles_jitter(self, im: _Img, z: np.ndarray, tag: str) -> np.ndarray:
-        if im.pass_key is None:
-            return 0.0  # type: ignore[return-value]
-        freqs = self.jitter.frequencies[im.pass_key]
+    def _jitter_coef(self, im: _Img, z: np.ndarray) -> np.ndarray:
+        """(n_f, 2, n_axes) sine/cosine coefficients (rad) of the pass of ``im``."""
+        freqs = self.jitter.frequencies[im.pass_key]  # type: ignore[index]
         na = len(self.jitter.axes)
-        c = (z[self.off_jit[im.pass_key]: self.off_jit[im.pass_key] + len(freqs) * 2 * na]
-             * self.sj).reshape(len(freqs), 2, na)
-        t = im.cache["t" + tag]
-        wb = np.zeros((t.size, 3))
-        for j, f in enumerate(freqs):
-            sn, cs = np.sin(2 * math.pi * f * t), np.cos(2 * math.pi * f * t)
-            for k, ax in enumerate(self.jitter.axes):
-                wb[:, ax] += c[j, 0, k] * sn + c[j, 1, k] * cs
-        return wb @ im.M_body.T  # type: ignore[union-attr]
+        k0 = self.off_jit[im.pass_key]  # type: ignore[index]
+        return (z[k0: k0 + len(freqs) * 2 * na] * self.sj).reshape(len(freqs), 2, na)
 
-    def _misclosure(self, im: _Img, z: np.ndarray, X: np.ndarray, tag: str, full: bool):
-        """F (n, 2) and, when ``full``, its derivatives (D R_s R_o, pos, att Jacobians)."""
+    def _angles(self, im: _Img, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """EGSM angles (n, 3) rad at the observation lines and their line derivative (rad per
+        line): base, corrections and pass-shared jitter (mapped by ``M_body``)."""
         c = im.cache
-        m = im.model
-        sp_ = z[im.off_pos: im.off_pos + 3 * (im.pos_order + 1)].reshape(-1, 3) * self.sp
         sa_ = z[im.off_att: im.off_att + 3 * (im.att_order + 1)].reshape(-1, 3) * self.sa
-        dpos = c["pc" + tag] + c["Tp" + tag] @ sp_
-        a = c["a" + tag] + c["Ta" + tag] @ sa_ + self._angles_jitter(im, z, tag)
-        Ro = c["Ro" + tag]
+        a = c["a"] + c["Ta"] @ sa_
+        da = c["da"] + c["dTa"] @ sa_
+        if im.pass_key is not None:
+            cj = self._jitter_coef(im, z)
+            ax = list(self.jitter.axes)
+            wb = np.zeros((a.shape[0], 3))
+            wb[:, ax] = np.einsum("nfk,fka->na", c["sc"], cj)
+            a = a + wb @ im.M_body.T  # type: ignore[union-attr]
+            wb[:, ax] = np.einsum("nfk,fka->na", c["dsc"], cj)
+            da = da + wb @ im.M_body.T  # type: ignore[union-attr]
+        return a, da
+
+    def _camera_point(self, im: _Img, z: np.ndarray, X: np.ndarray):
+        """Rs, Ro (n, 3, 3), angles a (n, 3), pc = Rs Ro (X - Xs) (n, 3), its line derivative
+        dpc (n, 3) and the attitude derivatives n_k x pc (n, 3 angles, 3)."""
+        c = im.cache
+        sp_ = z[im.off_pos: im.off_pos + 3 * (im.pos_order + 1)].reshape(-1, 3) * self.sp
+        dpos = c["pc"] + c["Tp"] @ sp_
+        ddpos = c["dpc"] + c["dTp"] @ sp_
+        a, da = self._angles(im, z)
+        Ro, dRo = c["Ro"], c["dRo"]
         Rs = rotation_matrix(a[:, 0], a[:, 1], a[:, 2])
-        Xs = c["P" + tag] + np.einsum("nji,nj->ni", Ro, dpos)
-        qv = np.einsum("nij,nj->ni", Ro, X - Xs)
+        d = X - c["P"] - np.einsum("nji,nj->ni", Ro, dpos)
+        dXs = c["dP"] + np.einsum("nji,nj->ni", dRo, dpos) + np.einsum("nji,nj->ni", Ro, ddpos)
+        qv = np.einsum("nij,nj->ni", Ro, d)
+        dqv = np.einsum("nij,nj->ni", dRo, d) - np.einsum("nij,nj->ni", Ro, dXs)
         pc = np.einsum("nij,nj->ni", Rs, qv)
-        f = m.camera.focal_length
-        x0, y0 = m.camera.principal_point
-        xi = -f * pc[:, 0] / pc[:, 2]
-        yi = -f * pc[:, 1] / pc[:, 2]
+        # attitude: d pc / d a_k = n_k x pc with the sensor-frame axes n_k of Rx Ry Rz
+        n = a.shape[0]
+        cr, sr = np.cos(a[:, 0]), np.sin(a[:, 0])
+        cp, sp = np.cos(a[:, 1]), np.sin(a[:, 1])
+        nk = np.zeros((n, 3, 3))
+        nk[:, 0, 0] = 1.0
+        nk[:, 1, 1], nk[:, 1, 2] = cr, sr
+        nk[:, 2, 0], nk[:, 2, 1], nk[:, 2, 2] = sp, -sr * cp, cr * cp
+        cross = np.cross(nk, pc[:, None, :])  # (n, 3 angles, 3)
+        dpc = np.einsum("nk,nkj->nj", da, cross) + np.einsum("nij,nj->ni", Rs, dqv)
+        return Rs, Ro, pc, dpc, cross
+
+    def _image_lin(self, im: _Img, z: np.ndarray, X: np.ndarray, jac: bool = True
+                   ) -> list[ImageLin]:
+        """Residuals (px) and analytic Jacobians of one image's observations, one
+        :class:`ImageLin` per CCD segment (the local parameters of a segment: the image's
+        position/attitude coefficients, the segment's additional parameters, the pass jitter).
+
+        ``jac=False``: residuals and point Jacobians only (``J`` is None).
+        """
+        c = im.cache
+        cam = c["cam"]
+        f = cam.focal_length
+        x0, y0 = cam.principal_point
         sname = self.sensor_names[im.sensor]
         nap = self.ap_order + 1
         ap = (z[self.off_ap[sname]: self.off_ap[sname] + c["nseg"] * 2 * nap] * self.sap
               ).reshape(c["nseg"], 2, nap)
-        V = np.vander(c["q"], nap, increasing=True)
-        dx = c["dx0"] + np.einsum("nk,nk->n", V, ap[c["seg"], 0])
-        dy = c["dy0"] + np.einsum("nk,nk->n", V, ap[c["seg"], 1])
+        aps = ap[c["seg"]]  # (n, 2, nap)
+        dx = c["dx0"] + np.einsum("nk,nk->n", c["V"], aps[:, 0])
+        dy = c["dy0"] + np.einsum("nk,nk->n", c["V"], aps[:, 1])
+        ddx = c["ddx0"] + np.einsum("nk,nk->n", c["dV"], aps[:, 0])
+        ddy = c["ddy0"] + np.einsum("nk,nk->n", c["dV"], aps[:, 1])
+        Rs, Ro, pc, dpc, cross = self._camera_point(im, z, X)
+        iz = 1.0 / pc[:, 2]
+        xi, yi = -f * pc[:, 0] * iz, -f * pc[:, 1] * iz
         F = np.stack([xi + x0 - dx, yi - (im.s - y0 + dy)], axis=1)
-        if not full:
-            return F, None
-        D = np.zeros((im.s.size, 2, 3))
-        D[:, 0, 0] = -f / pc[:, 2]
-        D[:, 0, 2] = f * pc[:, 0] / pc[:, 2] ** 2
-        D[:, 1, 1] = -f / pc[:, 2]
-        D[:, 1, 2] = f * pc[:, 1] / pc[:, 2] ** 2
-        DRs = D @ Rs
-        Jx = DRs @ Ro
-        Jpos = -DRs  # per unit orbital offset (m)
-        dRs = _dR(a)
-        Jang = np.stack([(D @ (dR @ qv[:, :, None]))[:, :, 0] for dR in dRs], axis=2)
-        # derivative of dx, dy along s (AP + base), px per px
-        dq = 1.0 / c["halfs"]
-        dV = np.zeros_like(V)
-        for k in range(1, nap):
-            dV[:, k] = k * c["q"] ** (k - 1) * dq
-        ddx = c["ddx0"] + np.einsum("nk,nk->n", dV, ap[c["seg"], 0])
-        ddy = c["ddy0"] + np.einsum("nk,nk->n", dV, ap[c["seg"], 1])
-        return F, {"Jx": Jx, "Jpos": Jpos, "Jang": Jang, "V": V, "ddx": ddx, "ddy": ddy,
-                   "Rs": Rs}
-
-    def _image_lin(self, im: _Img, z: np.ndarray, X: np.ndarray) -> ImageLin:
-        F, d = self._misclosure(im, z, X, "0", True)
-        F1, _ = self._misclosure(im, z, X, "1", False)
         n = im.s.size
+        # M = dF / d(s, l): analytic (along s: the CCD model; along l: the pose motion)
         Mm = np.empty((n, 2, 2))
-        Mm[:, 0, 0] = -d["ddx"]
-        Mm[:, 1, 0] = -1.0 - d["ddy"]
-        Mm[:, :, 1] = F1 - F
+        Mm[:, 0, 0] = -ddx
+        Mm[:, 1, 0] = -1.0 - ddy
+        Mm[:, 0, 1] = -f * (dpc[:, 0] - pc[:, 0] * iz * dpc[:, 2]) * iz
+        Mm[:, 1, 1] = -f * (dpc[:, 1] - pc[:, 1] * iz * dpc[:, 2]) * iz
+        if np.any(c["ddelay"]):  # the pose moves with s too: d(l + delta(s))/ds = delta'(s)
+            Mm[:, :, 0] += c["ddelay"][:, None] * Mm[:, :, 1]
         Minv = inv2(Mm)
         r = -np.einsum("nij,nj->ni", Minv, F)
-        # local Jacobian columns
-        c = im.cache
-        npos = 3 * (im.pos_order + 1)
-        natt = 3 * (im.att_order + 1)
-        nap = self.ap_order + 1
-        nseg = c["nseg"]
-        n_ap = nseg * 2 * nap
+        # d(x, y)/d pc and Dm = M^-1 D
+        D0 = np.stack([-f * iz, np.zeros(n), f * pc[:, 0] * iz * iz], axis=1)
+        D1 = np.stack([np.zeros(n), -f * iz, f * pc[:, 1] * iz * iz], axis=1)
+        Dm = Minv[:, :, 0, None] * D0[:, None, :] + Minv[:, :, 1, None] * D1[:, None, :]
+        A = _rows_times(Dm, Rs)  # d r / d(position offset, orbital m)
+        Jx = -_rows_times(A, Ro)
+        if not jac:
+            return [ImageLin(im.obs[rows], r[rows], None, Jx[rows], gidx)
+                    for rows, gidx in c["groups"]]
+        Jang = -np.matmul(Dm, cross.transpose(0, 2, 1))  # (n, 2, 3 angles) px / rad
+        npos, natt = 3 * (im.pos_order + 1), 3 * (im.att_order + 1)
         n_j = 0
         if im.pass_key is not None:
             n_j = len(self.jitter.frequencies[im.pass_key]) * 2 * len(self.jitter.axes)
-        JF = np.zeros((n, 2, npos + natt + n_ap + n_j))
-        JF[:, :, :npos] = (c["Tp0"][:, None, :, None] * d["Jpos"][:, :, None, :]).reshape(
+        nl = npos + natt + 2 * nap + n_j
+        # the bases at the *predicted* image position (l + r_l, s + r_s): r = -M^-1 F with M
+        # depending on the parameters through the attitude/position rates and the AP slope;
+        # d r / d z = -M^-1 (dF/dz + dM/dz r) = the F-Jacobian with the bases moved by r
+        rl, rs = r[:, 1, None], r[:, 0, None]
+        Tp = c["Tp"] + c["dTp"] * rl
+        Ta = c["Ta"] + c["dTa"] * rl
+        Vs = c["V"] + c["dV"] * rs
+        J = np.empty((n, 2, nl))
+        J[:, :, :npos] = (Tp[:, None, :, None] * A[:, :, None, :]).reshape(
             n, 2, npos) * self.sp
-        JF[:, :, npos:npos + natt] = (c["Ta0"][:, None, :, None] * d["Jang"][:, :, None, :]
-                                      ).reshape(n, 2, natt) * self.sa
-        base = npos + natt
-        rows = np.arange(n)
-        for k in range(nap):
-            JF[rows, 0, base + c["seg"] * 2 * nap + k] = -d["V"][:, k] * self.sap
-            JF[rows, 1, base + c["seg"] * 2 * nap + nap + k] = -d["V"][:, k] * self.sap
+        J[:, :, npos:npos + natt] = (Ta[:, None, :, None] * Jang[:, :, None, :]
+                                     ).reshape(n, 2, natt) * self.sa
+        k0 = npos + natt
+        # AP of the observation's segment: F_x has -dx, F_y has -dy, r = -M^-1 F
+        J[:, :, k0:k0 + nap] = Minv[:, :, 0, None] * Vs[:, None, :] * self.sap
+        J[:, :, k0 + nap:k0 + 2 * nap] = Minv[:, :, 1, None] * Vs[:, None, :] * self.sap
         if n_j:
-            freqs = self.jitter.frequencies[im.pass_key]
-            na = len(self.jitter.axes)
-            t = c["t0"]
-            Jb = d["Jang"] @ im.M_body  # d F / d body rotation (n, 2, 3)
-            col = base + n_ap
-            for f in freqs:
-                sn, cs = np.sin(2 * math.pi * f * t), np.cos(2 * math.pi * f * t)
-                for w in (sn, cs):
-                    for ax in self.jitter.axes:
-                        JF[:, :, col] = Jb[:, :, ax] * w[:, None] * self.sj
-                        col += 1
-            assert col == base + n_ap + n_j
-            del na
-        J = -(Minv @ JF)
-        Jx = -(Minv @ d["Jx"])
-        return ImageLin(im.obs, r, J, Jx, im.gidx)
+            Jb = (Jang.reshape(-1, 3) @ im.M_body).reshape(n, 2, 3)[:, :, list(self.jitter.axes)]
+            sc = c["sc"] + c["dsc"] * rl[:, :, None]  # (n, n_f, 2)
+            J[:, :, k0 + 2 * nap:] = (sc[:, None, :, :, None] * Jb[:, :, None, None, :]
+                                      ).reshape(n, 2, n_j) * self.sj
+        return [ImageLin(im.obs[rows], r[rows], J[rows], Jx[rows], gidx)
+                for rows, gidx in c["groups"]]
 
-    def linearize(self, z: np.ndarray, X: np.ndarray) -> list[ImageLin]:
-        """Per-image residuals and Jacobians at parameters ``z`` and ECEF points ``X`` (per
-        observation rows)."""
-        raise NotImplementedError  # bound by make_linearizer (needs the point index)
+    def _geometry_jacobians(self, im: _Img, z: np.ndarray, X: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """Mean d r / d position offset (2, 3) px/m and d r / d angle (2, 3) px/rad of an image
+        (order-0 columns, unscaled) at its observations."""
+        lins = self._image_lin(im, z, X)
+        npos = 3 * (im.pos_order + 1)
+        J = np.concatenate([li.J for li in lins])
+        return J[:, :, :3].mean(axis=0) / self.sp, J[:, :, npos:npos + 3].mean(axis=0) / self.sa
+
+    def linearize(self, z: np.ndarray, X: np.ndarray, jac: bool = True) -> list[ImageLin]:
+        """Per-segment residuals and Jacobians at parameters ``z`` and ECEF points ``X`` (one
+        row per point; bound by :meth:`bind`)."""
+        raise NotImplementedError  # bound by bind() (needs the point index)
 
     def bind(self, obs_point: np.ndarray) -> None:
         """Attach the point index of every observation row (for :meth:`linearize`)."""
         self._obs_point = obs_point
 
-        def lin(z: np.ndarray, X: np.ndarray) -> list[ImageLin]:
-            return [self._image_lin(im, z, X[obs_point[im.obs]]) for im in self.imgs.values()]
+        def lin(z: np.ndarray, X: np.ndarray, jac: bool = True) -> list[ImageLin]:
+            out: list[ImageLin] = []
+            for im in self.imgs.values():
+                if im.obs.size:
+                    out.extend(self._image_lin(im, z, X[obs_point[im.obs]], jac))
+            return out
 
         self.linearize = lin  # type: ignore[method-assign]
 
+    def transfer(self, z_other: np.ndarray, other: EgsmProblem) -> np.ndarray:
+        """``z`` of this problem from the solution ``z_other`` of ``other`` (same images and
+        sensors; orders, segments or jitter terms may differ): common coefficients copied,
+        new ones 0 (warm start of a re-run)."""
+        z = np.zeros(self.n_par)
+        for iid, im in self.imgs.items():
+            jm = other.imgs.get(iid)
+            if jm is None:
+                continue
+            k = 3 * (min(im.pos_order, jm.pos_order) + 1)
+            z[im.off_pos:im.off_pos + k] = z_other[jm.off_pos:jm.off_pos + k] * (
+                other.sp / self.sp)
+            k = 3 * (min(im.att_order, jm.att_order) + 1)
+            z[im.off_att:im.off_att + k] = z_other[jm.off_att:jm.off_att + k] * (
+                other.sa / self.sa)
+        nap = self.ap_order + 1
+        for sname in self.sensor_names:
+            a, b = self.cameras[sname], other.cameras.get(sname)
+            if b is None or other.ap_order != self.ap_order or [
+                    (sg.first, sg.last) for sg in a.segments] != [
+                    (sg.first, sg.last) for sg in b.segments]:
+                continue
+            n_ap = len(a.segments) * 2 * nap
+            z[self.off_ap[sname]:self.off_ap[sname] + n_ap] = z_other[
+                other.off_ap[sname]:other.off_ap[sname] + n_ap] * (other.sap / self.sap)
+        na = len(self.jitter.axes)
+        for g, freqs in self.jitter.frequencies.items():
+            of = other.jitter.frequencies.get(g, [])
+            if other.jitter.axes != self.jitter.axes:
+                continue
+            for j, f in enumerate(freqs):
+                if f in of:
+                    jo = of.index(f)
+                    z[self.off_jit[g] + j * 2 * na:self.off_jit[g] + (j + 1) * 2 * na] = \
+                        z_other[other.off_jit[g] + jo * 2 * na:
+                                other.off_jit[g] + (jo + 1) * 2 * na] * (other.sj / self.sj)
+        return z
+
+    def own_parameters(self) -> np.ndarray:
+        """Number of parameters owned by each image (position + attitude), in image order."""
+        return np.array([3 * (im.pos_order + 1) + 3 * (im.att_order + 1)
+                         for im in self.imgs.values()], float)
+
+    def subset(self, rows: np.ndarray) -> _Subset:
+        """The same problem (same parameter layout) on the observation rows ``rows`` only;
+        its ``linearize`` returns global row indices (needs :meth:`bind` first)."""
+        models, sensors, kw = self._args
+        rows = np.asarray(rows, int)
+        o_img, o_s, o_l = self._obs
+        obs_image, s, l_ = o_img[rows], o_s[rows], o_l[rows]
+        sub = EgsmProblem(models, obs_image, s, l_, sensors, **kw)
+        sub.bind(self._obs_point[rows])
+        sub.set_weights(self.sigma_ref)
+        if sub.n_par != self.n_par:  # pragma: no cover - same arguments, same layout
+            raise RuntimeError("EgsmProblem.subset: parameter layout changed")
+        return _Subset(sub, rows)
+
     # -- constraints (eq. (9)) ---------------------------------------------------------------------
     def constraints(self) -> list[tuple[np.ndarray, np.ndarray, float]]:
+        """Coupling pseudo-observations of eq. (9), per Chebyshev order up to min(orders).
+
+        Along track an offset ``dXs`` (x_o) and a pitch ``dphi`` shift the image alike: image
+        effect ``a_x dXs + a_phi dphi`` with ``a_x`` px/m and ``a_phi`` px/rad (mean analytic
+        Jacobians at the reference points). ``k = a_x . a_phi / |a_x|^2`` (m/rad) is the
+        position offset with the image effect of a unit pitch; the pseudo-observation
+        ``dXs - k dphi ~ 0`` (sigma ``coupling_m``) leaves the image-equivalent combination
+        ``dXs = k dphi`` free and removes the image-neutral one ``dXs = -k dphi`` (the
+        correlation the paper's eq. (9) breaks). With this module's angle conventions
+        (:mod:`egsm.core.sensor.frames`: positive pitch looks forward, positive roll to the right
+        of the track) ``k ~ +Hs / cos^2(view)`` for pitch and ``k ~ -Hs`` for roll, i.e. the
+        paper's ``dXs + Hs dphi``, ``dYs - Hs domega`` with the opposite angle signs; the
+        coefficients are taken from the Jacobians so that any view geometry gets the right
+        ratio.
+        """
         if self._cons is not None:
             return self._cons
         cons = []
         wc = (self.sigma_ref / float(self.sig["coupling_m"])) ** 2
         X = getattr(self, "_Xref", None)
-        for im in self.imgs.values():
+        self.coupling_k: dict[str, tuple[float, float]] = {}
+        for iid, im in self.imgs.items():
             if X is None or im.obs.size == 0:
                 continue
-            li = self._image_lin(im, np.zeros(self.n_par), X[self._obs_point[im.obs]])
-            npos = 3 * (im.pos_order + 1)
+            a_pos, a_ang = self._geometry_jacobians(im, np.zeros(self.n_par),
+                                                    X[self._obs_point[im.obs]])
+            ks = []
             for (pc, ac) in ((0, 1), (1, 0)):  # (x_o, pitch), (y_o, roll)
-                a_x = li.J[:, :, pc].mean(axis=0) / self.sp  # px per m
-                a_f = li.J[:, :, npos + ac].mean(axis=0) / self.sa  # px per rad
+                a_x, a_f = a_pos[:, pc], a_ang[:, ac]
                 kk = float(a_x @ a_f) / max(float(a_x @ a_x), 1e-30)  # m per rad
+                ks.append(kk)
                 for order in range(min(im.pos_order, im.att_order) + 1):
                     ip = im.off_pos + 3 * order + pc
                     ia = im.off_att + 3 * order + ac
                     # dX - k dphi, in metres of the scaled unknowns
                     cons.append((np.array([ip, ia]), np.array([self.sp, -kk * self.sa]), wc))
+            self.coupling_k[iid] = (ks[0], ks[1])
         self._cons = cons
         return cons
 
@@ -452,6 +611,18 @@ class EgsmProblem:
                                           camera=cam_i, periodic=tuple(periodic),
                                           meta=meta)
         return out
+
+
+class _Subset:
+    """A problem restricted to some observation rows (global row indices in its output)."""
+
+    def __init__(self, prob: Any, rows: np.ndarray) -> None:
+        self.prob, self.rows = prob, rows
+        self.n_par = prob.n_par
+
+    def linearize(self, z: np.ndarray, X: np.ndarray, jac: bool = True) -> list[ImageLin]:
+        out = self.prob.linearize(z, X, jac)
+        return [replace(li, obs=self.rows[li.obs]) for li in out]
 
 
 def _add_cheb(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -2,22 +2,40 @@
 
 Unknowns: the *model parameters* ``z`` (scaled so that their pseudo-observation is ``z ~ N(0,
 1)`` in units of the a priori sigma; layout owned by a :class:`Problem`) and the ground points
-``X`` (ECEF metres; updates in each point's local east/north/up frame). Observations: image
-coordinates (px, weight ``sigma_ref^2 / sigma_obs^2`` so that the a posteriori sigma0 is in
-pixels), point priors (control points: published coordinates with their sigmas; optional DEM
-heights for tie points) and the problem's pseudo-observations / linear constraints.
+``X`` (ECEF metres). Observations: image coordinates (px, weight ``sigma_ref^2 / sigma_obs^2``
+so that the a posteriori sigma0 is in pixels), point priors (control points: published
+coordinates with their sigmas in the local east/north/up frame; optional DEM heights for tie
+points) and the problem's pseudo-observations / linear constraints.
 
-Elimination (the paper's "reduced normal system"): with ``N_xx`` the 3x3 normal block of each
-point, ``S = N_zz - N_zx N_xx^-1 N_xz`` is accumulated **per image pair** from dense blocks:
-every observation o of point p carries its local Jacobian ``J_o`` (2 x n_loc over its image's
-parameters) and ``Jx_o`` (2 x 3); with ``Z_o = J_o^T W Jx_o L_p`` (``L_p L_p^T = N_xx,p^-1``)
-the reduction of images (i, j) is ``sum_p Z_i,p Z_j,p^T``: one BLAS product per overlapping
-image pair. ``S`` is dense up to :data:`DENSE_MAX` parameters, else scipy.sparse (SuperLU).
-Points are back-substituted (multi-image forward intersection with the updated models).
+Elimination (the paper's "reduced normal system"). The problem returns its observations in
+*groups* (an image, or one CCD segment of an image) whose rows share the local parameter
+columns ``gidx``; every observation o of point p has ``J_o`` (2 x n_loc) and ``Jx_o`` (2 x 3).
+With ``N_p`` the 3x3 normal block of point p (vectorised closed-form inverse), the reduced
+matrix is ``S = N_zz - sum_p N_zp N_p^-1 N_pz``. Written over observation pairs of a point,
+``N_zp N_p^-1 N_pz = sum_{o1, o2} J_o1^T G_o1o2 J_o2`` with the 2x2 ``G_o1o2 = w1 w2 Jx_o1
+N_p^-1 Jx_o2^T`` (rank 2 per pair, not 3). The diagonal pairs fold into each group's own block
+``J^T (w I - G_oo) J``; the other pairs are sorted by group pair (cached while the set of active
+observations does not change) and every group pair costs one BLAS product. ``S`` is dense up to
+:data:`DENSE_MAX` parameters, else scipy.sparse (CHOLMOD when scikit-sparse is installed, else
+SuperLU). Points are back-substituted, ``dX_p = N_p^-1 (b_p - N_pz dz)``.
 
-Robust reweighting: once the solution has settled, observations whose residual norm exceeds
-``reject_k`` robust sigmas (MAD of the residual norms) are rejected (weight 0) and may come
-back later; the set is iterated to a fixed point.
+Iteration: Levenberg-Marquardt with the true cost (a step that raises it is undone and the
+damping raised; damping 0 while steps succeed, i.e. Gauss-Newton). Convergence: relative cost
+change and the predicted (quadratic model) reduction below ``ftol``, or parameter and point
+steps below ``tol`` / 0.1 mm.
+
+Robust reweighting: once the relative cost change is below ``reject_rtol``, observations whose
+weighted residual norm exceeds ``reject_k`` robust sigmas (median of the norms of the 2-D
+residuals / sqrt(2 ln 2)) are rejected (weight 0; they may come back in a later round). At most
+``max_reject_rounds`` rounds; the set is frozen after that, or as soon as a round changes it by
+at most max(2, 1e-4 n_obs) observations, and the adjustment converges on the frozen set.
+
+Variance components (optional, ``vce_groups``): after convergence the a posteriori variance of
+the image observations of each group (an image) is ``sigma_i^2 = v_i^T P v_i / r_i`` with the
+redundancy ``r_i = sum_o (2 - tr(w Jx_o N_p^-1 Jx_o^T)) - n_i`` (point share exact, ``n_i`` the
+group's own parameters); weights are multiplied by ``sigma_all^2 / sigma_i^2`` (the paper's
+``p_i = sigma_0^2 / sigma_i^2``; the common level is kept, so sigma0 stays in pixels) and the
+adjustment continues, up to 6 rounds, until the factors change by less than 2%.
 """
 
 from __future__ import annotations
@@ -36,21 +54,21 @@ from ..feedback import ensure_feedback
 from ..geodesy import ecef_to_geodetic
 
 #: Largest parameter count solved with a dense Cholesky factorisation.
-DENSE_MAX = 4000
+DENSE_MAX = 3000
 
 
 @dataclass
 class ImageLin:
-    """Linearisation of the observations of one image.
+    """Linearisation of one group of observations (an image or one CCD segment of it).
 
     ``obs``: observation row indices (n,); ``r``: residuals predicted - observed (n, 2) px
-    (sample, line); ``J``: d r / d z_local (n, 2, n_loc); ``Jx``: d r / d X ECEF (n, 2, 3);
-    ``gidx``: global parameter index of each local column (n_loc,).
+    (sample, line); ``J``: d r / d z_local (n, 2, n_loc) or None (points only); ``Jx``: d r / d
+    X ECEF (n, 2, 3); ``gidx``: global parameter index of each local column (n_loc,).
     """
 
     obs: np.ndarray
     r: np.ndarray
-    J: np.ndarray
+    J: np.ndarray | None
     Jx: np.ndarray
     gidx: np.ndarray
 
@@ -61,7 +79,7 @@ class Problem(Protocol):
     n_par: int
     prior_w: np.ndarray  # (n_par,) weights of the pseudo-observations z = 0
 
-    def linearize(self, z: np.ndarray, X: np.ndarray) -> list[ImageLin]: ...
+    def linearize(self, z: np.ndarray, X: np.ndarray, jac: bool = True) -> list[ImageLin]: ...
 
     def constraints(self) -> list[tuple[np.ndarray, np.ndarray, float]]:
         """Linear pseudo-observations ``sum(coef * z[idx]) ~ 0`` with weight (idx, coef, w)."""
@@ -93,6 +111,9 @@ class SolveResult:
     point_active: np.ndarray
     history: list[dict[str, float]] = field(default_factory=list)
     lins: list[ImageLin] = field(default_factory=list)
+    weight_factors: np.ndarray | None = None  # per vce group (None without VCE)
+    group_sigma: np.ndarray | None = None  # a posteriori sigma (px) per vce group
+    cost: float = math.nan
 
 
 def enu_frames(X: np.ndarray) -> np.ndarray:
@@ -136,8 +157,22 @@ def inv2(A: np.ndarray) -> np.ndarray:
     return out / det[:, None, None]
 
 
+class PointSum:
+    """Sum of per-observation rows into their points: ``out[p] = sum_{o: point(o) = p} v[o]``
+    (one sparse product instead of ``np.add.at``)."""
+
+    def __init__(self, obs_point: np.ndarray, n_pts: int) -> None:
+        n = obs_point.size
+        self.n_pts = n_pts
+        self.M = sp.csr_matrix((np.ones(n), (obs_point, np.arange(n))), shape=(n_pts, n))
+
+    def __call__(self, v: np.ndarray) -> np.ndarray:
+        shp = v.shape[1:]
+        return np.asarray(self.M @ v.reshape(v.shape[0], -1)).reshape((self.n_pts,) + shp)
+
+
 def _pairs(pt: np.ndarray, n_pts: int) -> tuple[np.ndarray, np.ndarray]:
-    """All ordered pairs (o1, o2) of active observations of the same point."""
+    """All ordered pairs (o1, o2) of entries of ``pt`` with the same point (incl. o1 == o2)."""
     order = np.argsort(pt, kind="stable")
     cnt = np.bincount(pt, minlength=n_pts)
     start = np.concatenate([[0], np.cumsum(cnt)[:-1]])
@@ -166,10 +201,9 @@ class _Accum:
         if self.dense:
             self.S[np.ix_(gi, gj)] += B
         else:
-            r, c = np.meshgrid(gi, gj, indexing="ij")
-            self.rows.append(r.ravel())
-            self.cols.append(c.ravel())
-            self.vals.append(B.ravel())
+            self.rows.append(np.repeat(gi, gj.size))
+            self.cols.append(np.tile(gj, gi.size))
+            self.vals.append(np.ravel(B))
 
     def add_diag(self, d: np.ndarray) -> None:
         idx = np.arange(self.n)
@@ -178,7 +212,16 @@ class _Accum:
         else:
             self.rows.append(idx)
             self.cols.append(idx)
-            self.vals.append(d)
+            self.vals.append(np.asarray(d, float))
+
+    def add_sparse(self, A: sp.spmatrix) -> None:
+        A = A.tocoo()
+        if self.dense:
+            np.add.at(self.S, (A.row, A.col), A.data)
+        else:
+            self.rows.append(A.row)
+            self.cols.append(A.col)
+            self.vals.append(A.data)
 
     def matrix(self) -> Any:
         if self.dense:
@@ -188,19 +231,200 @@ class _Accum:
                              shape=(self.n, self.n))
 
 
-def _solve_sym(S: Any, b: np.ndarray, damping: float) -> np.ndarray:
+def _factor(S: Any, damping: float) -> Any:
+    """A solver ``b -> (S + damping diag(S))^-1 b`` (dense Cholesky, CHOLMOD or SuperLU)."""
     if isinstance(S, np.ndarray):
         A = S.copy()
         d = np.diag(A).copy()
         A[np.diag_indices_from(A)] += damping * d + 1e-12 * max(float(d.max()), 1.0)
         try:
-            return sla.cho_solve(sla.cho_factor(A, lower=False, check_finite=False), b,
-                                 check_finite=False)
+            cf = sla.cho_factor(A, lower=False, check_finite=False)
+            return lambda b: sla.cho_solve(cf, b, check_finite=False)
         except np.linalg.LinAlgError:
-            return sla.lstsq(A, b)[0]
+            return lambda b: sla.lstsq(A, b)[0]
     d = S.diagonal()
-    A = S + sp.diags(damping * d + 1e-12 * max(float(d.max()), 1.0))
-    return spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
+    A = (S + sp.diags(damping * d + 1e-12 * max(float(d.max()), 1.0))).tocsc()
+    try:  # pragma: no cover - optional dependency
+        from sksparse.cholmod import cholesky  # type: ignore[import-not-found]
+
+        return cholesky(A)
+    except ImportError:
+        pass
+    lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A")
+    return lu.solve
+
+
+@dataclass
+class _System:
+    """Reduced normal equations at one state (see module docstring)."""
+
+    S: Any
+    b: np.ndarray  # reduced right-hand side (parameters)
+    bz: np.ndarray  # unreduced right-hand side (parameters)
+    bx: np.ndarray  # (n_pts, 3)
+    Ninv: np.ndarray
+    weak: np.ndarray
+    tr_pt: np.ndarray  # (n_obs,) tr(w Jx N^-1 Jx^T): the point share of each row's redundancy
+
+
+class _Pairs:
+    """Observation pairs of the same point sorted by group pair (cached per active set)."""
+
+    def __init__(self, active: np.ndarray, grp: np.ndarray, obs_point: np.ndarray,
+                 n_pts: int, n_groups: int) -> None:
+        act = np.flatnonzero(active & (grp >= 0))
+        o1, o2 = _pairs(obs_point[act], n_pts)
+        o1, o2 = act[o1], act[o2]
+        keep = grp[o1] < grp[o2]
+        o1, o2 = o1[keep], o2[keep]
+        key = grp[o1].astype(np.int64) * n_groups + grp[o2]
+        srt = np.argsort(key, kind="stable")
+        self.o1, self.o2, key = o1[srt], o2[srt], key[srt]
+        b = np.flatnonzero(np.diff(key)) + 1
+        self.starts = np.r_[0, b].astype(int)
+        self.ends = np.r_[b, key.size].astype(int)
+        self.ga = (key[self.starts] // n_groups).astype(int) if key.size else np.zeros(0, int)
+        self.gb = (key[self.starts] % n_groups).astype(int) if key.size else np.zeros(0, int)
+        self.active = active.copy()
+
+
+def _cost_terms(problem: Any, z: np.ndarray, X: np.ndarray, res: np.ndarray, w: np.ndarray,
+                priors: PointPriors, C: sp.csr_matrix | None, wc: np.ndarray, dem: Any,
+                dem_weight: float, tie_mask: np.ndarray | None
+                ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Total cost and the pieces reused by the normal equations (E, dE, DEM residuals)."""
+    ok = w > 0
+    cost = float(np.sum(w[ok] * np.sum(res[ok] ** 2, axis=1)))
+    cost += float(np.sum(problem.prior_w * z * z))
+    if C is not None:
+        cz = C @ z
+        cost += float(np.sum(wc * cz * cz))
+    E = enu_frames(X)
+    dE = np.einsum("nij,nj->ni", E, X - priors.target)
+    cost += float(np.sum(priors.weight * dE * dE))
+    dem_res = None
+    if dem is not None and dem_weight > 0 and tie_mask is not None:
+        lon, lat, h = ecef_to_geodetic(X[:, 0], X[:, 1], X[:, 2])
+        hd = np.asarray(dem.heights(np.asarray(lon), np.asarray(lat)), float)
+        dem_res = np.where(tie_mask & np.isfinite(hd), np.asarray(h) - hd, 0.0)
+        cost += dem_weight * float(np.sum(dem_res ** 2))
+    return cost, E, dE, dem_res
+
+
+def _gather(lins: list[ImageLin], n_obs: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                        np.ndarray]:
+    """Per observation row: residuals (n, 2), Jx (n, 2, 3), group index and position in it."""
+    res = np.full((n_obs, 2), np.nan)
+    JX = np.zeros((n_obs, 2, 3))
+    grp = np.full(n_obs, -1)
+    pos = np.full(n_obs, -1)
+    for k, li in enumerate(lins):
+        res[li.obs] = li.r
+        JX[li.obs] = li.Jx
+        grp[li.obs] = k
+        pos[li.obs] = np.arange(li.obs.size)
+    return res, JX, grp, pos
+
+
+def _ata2(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A^T B`` for stacks (n, 2, k) x (n, 2, m) -> (n, k, m)."""
+    return A[:, 0, :, None] * B[:, 0, None, :] + A[:, 1, :, None] * B[:, 1, None, :]
+
+
+def _abt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A B^T`` for stacks (n, 2, 3) x (n, 2, 3) -> (n, 2, 2)."""
+    out = np.empty((A.shape[0], 2, 2))
+    for k in range(2):
+        for m in range(2):
+            out[:, k, m] = np.sum(A[:, k, :] * B[:, m, :], axis=1)
+    return out
+
+
+def _point_normals(JX: np.ndarray, w: np.ndarray, psum: PointSum, E: np.ndarray,
+                   priors: PointPriors, dem_res: np.ndarray | None, dem_weight: float,
+                   tie_mask: np.ndarray | None) -> np.ndarray:
+    Nxx = psum(w[:, None, None] * _ata2(JX, JX))
+    Nxx += np.einsum("nki,nk,nkj->nij", E, priors.weight, E)
+    if dem_res is not None and tie_mask is not None:
+        up = E[:, 2, :]
+        wd = dem_weight * tie_mask.astype(float)
+        Nxx += wd[:, None, None] * np.einsum("ni,nj->nij", up, up)
+    return Nxx
+
+
+def _build_system(problem: Any, lins: list[ImageLin], z: np.ndarray, X: np.ndarray,
+                  res: np.ndarray, JX: np.ndarray, w: np.ndarray, pos: np.ndarray,
+                  pairs: _Pairs, psum: PointSum, obs_point: np.ndarray, priors: PointPriors,
+                  E: np.ndarray, dE: np.ndarray, dem_res: np.ndarray | None, dem_weight: float,
+                  tie_mask: np.ndarray | None, C: sp.csr_matrix | None, wc: np.ndarray,
+                  pt_ok: np.ndarray, has_prior: np.ndarray) -> _System:
+    n_par = problem.n_par
+    r0 = np.where(np.isfinite(res), res, 0.0)
+    WJx = w[:, None, None] * JX
+    # point blocks
+    Nxx = _point_normals(JX, w, psum, E, priors, dem_res, dem_weight, tie_mask)
+    bx = -psum(np.einsum("nki,nk->ni", WJx, r0))
+    bx -= np.einsum("nji,nj->ni", E, priors.weight * dE)
+    if dem_res is not None and tie_mask is not None:
+        bx -= (dem_weight * tie_mask.astype(float) * dem_res)[:, None] * E[:, 2, :]
+    weak = ~pt_ok & ~has_prior
+    Nxx[weak] += np.eye(3) * 1e6
+    tr = np.trace(Nxx, axis1=1, axis2=2)
+    Nxx += (1e-12 * np.maximum(tr, 1e-30))[:, None, None] * np.eye(3)
+    Ninv = inv3(Nxx)
+    if not np.all(np.isfinite(Ninv)):
+        raise ConvergenceError("block adjustment: singular point normal matrix; check for "
+                               "points with nearly parallel rays.")
+    Ninv_o = Ninv[obs_point]
+    H = np.matmul(WJx, Ninv_o)  # w Jx N^-1 (n_obs, 2, 3)
+    Goo = _abt(H, WJx)  # w^2 Jx N^-1 Jx^T
+    tr_pt = np.where(w > 0, np.einsum("nkk->n", Goo) / np.where(w > 0, w, 1.0), 0.0)
+    u_pt = np.einsum("nij,nj->ni", Ninv, bx)
+    # c_o = w r + w Jx u_p: the reduced right-hand side is -J^T c
+    c_o = w[:, None] * r0 + np.einsum("nki,ni->nk", WJx, u_pt[obs_point])
+    Q = w[:, None, None] * np.eye(2)[None] - Goo
+    acc = _Accum(n_par)
+    acc.add_diag(problem.prior_w.astype(float))
+    bz = -problem.prior_w * z
+    if C is not None:
+        CtW = C.T.multiply(wc[None, :]).tocsr()
+        acc.add_sparse(CtW @ C)
+        bz = bz - CtW @ (C @ z)
+    b = bz.copy()
+    for li in lins:
+        if li.J is None:
+            continue
+        o = li.obs
+        nl = li.J.shape[2]
+        Jf = li.J.reshape(-1, nl)
+        QJ = np.matmul(Q[o], li.J).reshape(-1, nl)
+        acc.add(li.gidx, li.gidx, Jf.T @ QJ)
+        b[li.gidx] -= Jf.T @ c_o[o].ravel()
+        bz[li.gidx] -= Jf.T @ (w[o][:, None] * r0[o]).ravel()
+    if pairs.o1.size:
+        G = _abt(H[pairs.o1], WJx[pairs.o2])  # (P, 2, 2)
+        for s0, s1, a, bb in zip(pairs.starts, pairs.ends, pairs.ga, pairs.gb, strict=True):
+            la, lb = lins[a], lins[bb]
+            A1 = la.J[pos[pairs.o1[s0:s1]]]  # type: ignore[index]
+            J2 = lb.J[pos[pairs.o2[s0:s1]]]  # type: ignore[index]
+            Gp = G[s0:s1]
+            C2 = np.matmul(Gp, J2)
+            B = A1.reshape(-1, A1.shape[2]).T @ C2.reshape(-1, C2.shape[2])
+            acc.add(la.gidx, lb.gidx, -B)
+            acc.add(lb.gidx, la.gidx, -B.T)
+    return _System(acc.matrix(), b, bz, bx, Ninv, weak, tr_pt)
+
+
+def _back_substitute(lins: list[ImageLin], sysm: _System, dz: np.ndarray, WJx: np.ndarray,
+                     psum: PointSum, n_obs: int) -> np.ndarray:
+    t = np.zeros((n_obs, 2))
+    for li in lins:
+        if li.J is not None:
+            t[li.obs] = np.einsum("nka,a->nk", li.J, dz[li.gidx])
+    rhs = sysm.bx - psum(np.einsum("nki,nk->ni", WJx, t))
+    dX = np.einsum("nij,nj->ni", sysm.Ninv, rhs)
+    dX[sysm.weak] = 0.0
+    return dX
 
 
 def solve(
@@ -217,10 +441,16 @@ def solve(
     reject_k: float = 4.3,
     max_iter: int = 30,
     tol: float = 2e-5,
+    ftol: float = 1e-6,
+    reject_rtol: float = 1e-3,
+    max_reject_rounds: int = 4,
+    vce_groups: np.ndarray | None = None,
+    vce_local_params: np.ndarray | None = None,
     z0: np.ndarray | None = None,
     rejected0: np.ndarray | None = None,
     feedback: Any = None,
     raise_on_failure: bool = True,
+    predict_only: bool = False,
 ) -> SolveResult:
     """Adjust ``problem`` parameters and ground points (see module docstring).
 
@@ -232,8 +462,20 @@ def solve(
         priors: control-point priors (ECEF target, ENU weights).
         dem, dem_weight: height source constraining the tie points' heights (``tie_mask``).
         robust: reject gross errors (module docstring); reject_k: threshold in robust sigmas.
-        max_iter: Gauss-Newton iterations; tol: convergence on the scaled parameter step and
-            the point step (m / 1000).
+        max_iter: most accepted Gauss-Newton / LM steps.
+        tol: parameter step (scaled units) below which (with point steps < 0.1 mm) the
+            solution has converged; ftol: relative cost change / predicted reduction likewise.
+        reject_rtol: relative cost change below which a rejection round is made.
+        max_reject_rounds: rejection rounds before the set is frozen.
+        vce_groups: (n_obs,) group index (>= 0) of each observation for variance-component
+            estimation (module docstring), or None; vce_local_params: parameters owned by each
+            group (for its redundancy).
+        z0, rejected0: warm start (parameters, rejected observations).
+        feedback: progress / cancel.
+        raise_on_failure: raise ConvergenceError (``.partial`` = the result) when not converged.
+        predict_only: one Gauss-Newton step without moving: the result's ``cost`` is the
+            quadratic model's prediction after the step (scoring candidate models, e.g. jitter
+            frequencies), ``z``/``X`` are the stepped values, statistics are those of the start.
     """
     fb = ensure_feedback(feedback)
     n_pts = X0.shape[0]
@@ -241,197 +483,162 @@ def solve(
     X = X0.copy()
     z = np.zeros(problem.n_par) if z0 is None else z0.copy()
     rejected = np.zeros(n_obs, bool) if rejected0 is None else rejected0.copy()
-    hist: list[dict[str, float]] = []
+    frozen = not robust
+    psum = PointSum(obs_point, n_pts)
+    has_prior = np.any(priors.weight > 0, axis=1)
     cons = problem.constraints()
+    if cons:
+        rows = np.concatenate([np.full(len(idx), k) for k, (idx, _, _) in enumerate(cons)])
+        cols = np.concatenate([idx for idx, _, _ in cons])
+        vals = np.concatenate([coef for _, coef, _ in cons])
+        C = sp.csr_matrix((vals, (rows, cols)), shape=(len(cons), problem.n_par))
+        wc = np.array([cw for _, _, cw in cons], float)
+    else:
+        C, wc = None, np.zeros(0)
+    n_groups_vce = 0 if vce_groups is None else int(np.max(vce_groups)) + 1
+    factors = None if vce_groups is None else np.ones(n_groups_vce)
+    vce_rounds = 0
+    obs_w_eff = obs_w.astype(float).copy()
+    hist: list[dict[str, float]] = []
+    pairs: _Pairs | None = None
     lam = 0.0
     converged = False
     reason = f"no convergence in {max_iter} iterations"
-    settled = 0
-    prev_cost = math.inf
+    rounds = 0
+
+    def weigh(st_: dict[str, Any], z_: np.ndarray, X_: np.ndarray) -> dict[str, Any]:
+        res_ = st_["res"]
+        act = ~rejected & np.all(np.isfinite(res_), axis=1) & (obs_w_eff > 0)
+        cnt = np.bincount(obs_point[act], minlength=n_pts)
+        ok = (cnt >= 2) | (has_prior & (cnt >= 1))
+        act &= ok[obs_point]
+        w_ = np.where(act, obs_w_eff, 0.0)
+        cost_, E_, dE_, dres_ = _cost_terms(problem, z_, X_, res_, w_, priors, C, wc, dem,
+                                            dem_weight, tie_mask)
+        st_.update(active=act, pt_ok=ok, w=w_, cost=cost_, E=E_, dE=dE_, dem_res=dres_)
+        return st_
+
+    def evaluate(z_: np.ndarray, X_: np.ndarray) -> dict[str, Any]:
+        lins_ = problem.linearize(z_, X_)
+        res_, JX_, grp_, pos_ = _gather(lins_, n_obs)
+        return weigh(dict(lins=lins_, res=res_, JX=JX_, grp=grp_, pos=pos_), z_, X_)
+
+    st = evaluate(z, X)
+    if not np.isfinite(st["cost"]):
+        raise ConvergenceError("block adjustment: non-finite residuals (a point projects "
+                               "outside an image model's domain).")
     it = 0
-    lins: list[ImageLin] = []
-    res = np.full((n_obs, 2), np.nan)
-    for it in range(1, max_iter + 1):
+    n_lin = 1
+    sysm: _System | None = None
+    while it < max_iter:
         fb.check_cancel()
-        lins = problem.linearize(z, X)
-        for li in lins:
-            res[li.obs] = li.r
-        finite = np.all(np.isfinite(res), axis=1)
-        # robust rejection once the solution has settled
-        if robust and settled >= 1:
-            w_ok = ~rejected & finite
-            nrm = np.hypot(res[:, 0], res[:, 1]) * np.sqrt(obs_w)
-            s_rob = float(np.median(nrm[w_ok])) / math.sqrt(2.0 * math.log(2.0)) if np.any(
-                w_ok) else 1.0
-            new_rej = nrm > reject_k * max(s_rob, 1e-9)
-            if not np.array_equal(new_rej, rejected):
-                rejected = new_rej
-                settled = 0
-        active = ~rejected & finite & (obs_w > 0)
-        # points with fewer than two active rays (and no prior) cannot be intersected
-        cnt = np.bincount(obs_point[active], minlength=n_pts)
-        has_prior = np.any(priors.weight > 0, axis=1)
-        pt_ok = (cnt >= 2) | (has_prior & (cnt >= 1))
-        active &= pt_ok[obs_point]
-        w = np.where(active, obs_w, 0.0)
-        cost = float(np.sum(w[active] * np.sum(res[active] ** 2, axis=1)))
-        cost += float(np.sum(problem.prior_w * z * z))
-        for idx, coef, cw in cons:
-            cost += cw * float(coef @ z[idx]) ** 2
-        E = enu_frames(X)
-        dE = np.einsum("nij,nj->ni", E, X - priors.target)
-        cost += float(np.sum(priors.weight * dE * dE))
-        dem_res = None
-        if dem is not None and dem_weight > 0 and tie_mask is not None:
-            lon, lat, h = ecef_to_geodetic(X[:, 0], X[:, 1], X[:, 2])
-            hd = np.asarray(dem.heights(np.asarray(lon), np.asarray(lat)), float)
-            dem_res = np.where(tie_mask & np.isfinite(hd), np.asarray(h) - hd, 0.0)
-            cost += dem_weight * float(np.sum(dem_res ** 2))
-        hist.append({"iteration": it, "cost": cost, "rejected": int(rejected.sum()),
-                     "damping": lam})
-        # -- normal equations ------------------------------------------------------------------
-        acc = _Accum(problem.n_par)
-        bp = -problem.prior_w * z
-        acc.add_diag(problem.prior_w.astype(float))
-        for idx, coef, cw in cons:
-            acc.add(idx, idx, cw * np.outer(coef, coef))
-            bp[idx] -= cw * coef * float(coef @ z[idx])
-        Nxx = np.zeros((n_pts, 3, 3))
-        bx = np.zeros((n_pts, 3))
-        for li in lins:
-            sw = w[li.obs]
-            r = np.where(np.isfinite(li.r), li.r, 0.0)
-            Jw = li.J * sw[:, None, None]
-            Jxw = li.Jx * sw[:, None, None]
-            n_loc = li.J.shape[2]
-            Jf = li.J.reshape(-1, n_loc)
-            acc.add(li.gidx, li.gidx, Jf.T @ Jw.reshape(-1, n_loc))
-            np.add.at(bp, li.gidx, -np.einsum("nka,nk->a", Jw, r))
-            pidx = obs_point[li.obs]
-            nx = Jxw.transpose(0, 2, 1) @ li.Jx
-            np.add.at(Nxx, pidx, nx)
-            np.add.at(bx, pidx, -np.einsum("nki,nk->ni", Jxw, r))
-        # point priors (ENU) and DEM heights
-        Wp = np.einsum("nki,nk,nkj->nij", E, priors.weight, E)
-        Nxx += Wp
-        bx -= np.einsum("nij,nj->ni", Wp, X - priors.target)
-        if dem_res is not None:
-            up = E[:, 2, :]
-            wd = dem_weight * tie_mask.astype(float)
-            Nxx += wd[:, None, None] * np.einsum("ni,nj->nij", up, up)
-            bx -= (wd * dem_res)[:, None] * up
-        # regularise points without enough rays (kept in place)
-        weak = ~pt_ok & ~has_prior
-        Nxx[weak] += np.eye(3) * 1e6
-        tr = np.trace(Nxx, axis1=1, axis2=2)
-        Nxx += (1e-12 * np.maximum(tr, 1e-30))[:, None, None] * np.eye(3)
-        Ninv = inv3(Nxx)
-        if not np.all(np.isfinite(Ninv)):
-            raise ConvergenceError("block adjustment: singular point normal matrix; check for "
-                                   "points with nearly parallel rays.")
-        # Y_o = J_o^T W Jx_o (n, n_loc, 3); reduction of (a, b) = sum Y_a N^-1 Y_b^T
-        Zs: list[np.ndarray] = []
-        Ys: list[np.ndarray] = []
-        img_of = np.full(n_obs, -1)
-        pos_of = np.full(n_obs, -1)
-        u_pt = np.einsum("nij,nj->ni", Ninv, bx)
-        for k, li in enumerate(lins):
-            Y = (li.J * w[li.obs][:, None, None]).transpose(0, 2, 1) @ li.Jx
-            pidx = obs_point[li.obs]
-            Zs.append(Y @ Ninv[pidx])
-            Ys.append(Y)
-            img_of[li.obs] = k
-            pos_of[li.obs] = np.arange(li.obs.size)
-            np.add.at(bp, li.gidx, -np.einsum("nab,nb->a", Y, u_pt[pidx]))
-        act = np.flatnonzero(active & (img_of >= 0))
-        o1, o2 = _pairs(obs_point[act], n_pts)
-        o1, o2 = act[o1], act[o2]
-        i1, i2 = img_of[o1], img_of[o2]
-        keep = i1 <= i2
-        o1, o2, i1, i2 = o1[keep], o2[keep], i1[keep], i2[keep]
-        key = i1 * len(lins) + i2
-        srt = np.argsort(key, kind="stable")
-        key, o1, o2 = key[srt], o1[srt], o2[srt]
-        bounds = np.flatnonzero(np.diff(key)) + 1
-        for g1, g2 in zip(np.r_[0, bounds], np.r_[bounds, key.size], strict=True):
-            if g2 <= g1:
-                continue
-            a, b = divmod(int(key[g1]), len(lins))
-            Za = Zs[a][pos_of[o1[g1:g2]]]
-            Zb = Ys[b][pos_of[o2[g1:g2]]]
-            na, nb = Za.shape[1], Zb.shape[1]
-            B = Za.transpose(1, 0, 2).reshape(na, -1) @ Zb.transpose(1, 0, 2).reshape(nb, -1).T
-            acc.add(lins[a].gidx, lins[b].gidx, -B)
-            if a != b:
-                acc.add(lins[b].gidx, lins[a].gidx, -B.T)
-        S = acc.matrix()
-        if not np.isfinite(cost):
-            raise ConvergenceError("block adjustment: non-finite residuals (a point projects "
-                                   "outside an image model's domain).")
-        if cost > prev_cost * (1 + 1e-9) and it > 1 and settled >= 0:
-            lam = max(lam * 10.0, 1e-4)
-        else:
-            lam = lam / 10.0 if lam > 1e-8 else 0.0
-        prev_cost = cost
-        dz = _solve_sym(S, bp, lam)
-        # back substitution: dX = N_xx^-1 (b_x - N_xz dz)
-        rhs_x = bx.copy()
-        for li in lins:
-            pidx = obs_point[li.obs]
-            sw = w[li.obs]
-            Jdz = np.einsum("nka,a->nk", li.J, dz[li.gidx])
-            np.add.at(rhs_x, pidx, -np.einsum("nki,nk->ni", li.Jx * sw[:, None, None], Jdz))
-        dX = np.einsum("nij,nj->ni", Ninv, rhs_x)
-        dX[weak] = 0.0
-        z = z + dz
-        X = X + dX
+        if pairs is None or not np.array_equal(pairs.active, st["active"]):
+            pairs = _Pairs(st["active"], st["grp"], obs_point, n_pts, len(st["lins"]))
+        sysm = _build_system(problem, st["lins"], z, X, st["res"], st["JX"], st["w"],
+                             st["pos"], pairs, psum, obs_point, priors, st["E"], st["dE"],
+                             st["dem_res"], dem_weight, tie_mask, C, wc, st["pt_ok"],
+                             has_prior)
+        WJx = st["w"][:, None, None] * st["JX"]
+        if predict_only:
+            dz = np.asarray(_factor(sysm.S, 0.0)(sysm.b)).ravel()
+            dX = _back_substitute(st["lins"], sysm, dz, WJx, psum, n_obs)
+            pred = float(sysm.bz @ dz + np.sum(sysm.bx * dX))
+            return SolveResult(z + dz, X + dX, ~st["active"], st["res"], math.nan, math.nan, 1,
+                               True, "prediction", np.zeros((n_pts, 3, 3)), st["pt_ok"], [],
+                               [], None, None, float(st["cost"] - pred))
+        accepted = False
+        for _try in range(8):
+            solve_fn = _factor(sysm.S, lam)
+            dz = np.asarray(solve_fn(sysm.b)).ravel()
+            dX = _back_substitute(st["lins"], sysm, dz, WJx, psum, n_obs)
+            new = evaluate(z + dz, X + dX)
+            n_lin += 1
+            # accept unless the cost rises by more than the convergence tolerance
+            if np.isfinite(new["cost"]) and new["cost"] <= st["cost"] * (1 + ftol) + 1e-12:
+                accepted = True
+                break
+            lam = max(lam * 10.0, 1e-5)
+        it += 1
+        pred = float(sysm.bz @ dz + np.sum(sysm.bx * dX))
+        if not accepted:
+            reason = f"no cost-reducing step found (damping up to {lam:.0e})"
+            hist.append({"iteration": it, "cost": st["cost"], "rejected": int(rejected.sum()),
+                         "damping": lam})
+            break
+        old_cost = st["cost"]
+        z, X, st = z + dz, X + dX, new
+        lam = lam / 10.0 if lam > 1e-9 else 0.0
+        rel = (old_cost - st["cost"]) / max(st["cost"], 1e-300)
         step_z = float(np.max(np.abs(dz))) if dz.size else 0.0
         step_x = float(np.max(np.abs(dX))) if dX.size else 0.0
-        hist[-1].update(step_z=step_z, step_x_m=step_x)
+        hist.append({"iteration": it, "cost": st["cost"], "rejected": int(rejected.sum()),
+                     "damping": lam, "rel_change": rel, "step_z": step_z, "step_x_m": step_x,
+                     "predicted_rel": pred / max(st["cost"], 1e-300)})
         fb.set_progress(min(95.0, 100.0 * it / max_iter))
-        if step_z < max(tol, 1e-12) and step_x < 1e-3:
-            settled += 1
-            if not robust or settled >= 2:
-                converged = True
-                reason = f"converged in {it} iterations"
-                break
-        else:
-            settled = max(settled, 0)
-    # final state: residuals at the solution
-    lins = problem.linearize(z, X)
-    for li in lins:
-        res[li.obs] = li.r
-    active = ~rejected & np.all(np.isfinite(res), axis=1) & (obs_w > 0)
-    cnt = np.bincount(obs_point[active], minlength=n_pts)
-    has_prior = np.any(priors.weight > 0, axis=1)
-    pt_ok = (cnt >= 2) | (has_prior & (cnt >= 1))
-    active &= pt_ok[obs_point]
-    w = np.where(active, obs_w, 0.0)
+        small = (rel < ftol and pred < ftol * st["cost"]) or (step_z < tol and step_x < 1e-4)
+        # robust rejection rounds
+        if not frozen and rel < reject_rtol:
+            s = st["res"]
+            nrm = np.hypot(s[:, 0], s[:, 1]) * np.sqrt(obs_w_eff)
+            ok = st["active"] | (rejected & np.all(np.isfinite(s), axis=1))
+            ok_in = st["active"]
+            s_rob = float(np.median(nrm[ok_in])) / math.sqrt(2.0 * math.log(2.0)) if np.any(
+                ok_in) else 1.0
+            # (floor: 0.01 px at sigma_ref, so that noise-free data keep their observations)
+            new_rej = (nrm > reject_k * max(s_rob, 1e-2)) & ok
+            n_change = int(np.count_nonzero(new_rej != rejected))
+            rounds += 1
+            if n_change:
+                rejected = new_rej
+                st = weigh(st, z, X)
+            if n_change <= max(2, int(1e-4 * n_obs)) or rounds >= max_reject_rounds:
+                frozen = True
+            hist[-1]["rejection_round"] = rounds
+            hist[-1]["rejection_changes"] = n_change
+            if n_change:
+                continue
+        if not small:
+            continue
+        if not frozen:
+            continue
+        if factors is not None and vce_rounds < 6:
+            f_new, _ = _variance_factors(st, sysm, vce_groups, vce_local_params, factors,
+                                         n_groups_vce)
+            vce_rounds += 1
+            if np.max(np.abs(f_new / factors - 1.0)) > 0.02:
+                factors = f_new
+                obs_w_eff = obs_w * factors[vce_groups]
+                st = weigh(st, z, X)
+                hist[-1]["vce_round"] = vce_rounds
+                continue
+        converged = True
+        reason = f"converged in {it} iterations"
+        break
+    # -- final statistics at the current state -------------------------------------------------
+    res, w, active, pt_ok = st["res"], st["w"], st["active"], st["pt_ok"]
     vtpv = float(np.sum(w * np.sum(np.where(np.isfinite(res), res, 0.0) ** 2, axis=1)))
     n_rows = 2 * int(active.sum())
     n_unk = 3 * int(pt_ok.sum()) + problem.n_par
     n_prior = int(np.count_nonzero(problem.prior_w)) + len(cons) + int(
         np.count_nonzero(priors.weight[pt_ok]))
     vtpv += float(np.sum(problem.prior_w * z * z))
-    for idx, coef, cw in cons:
-        vtpv += cw * float(coef @ z[idx]) ** 2
-    E = enu_frames(X)
-    dE = np.einsum("nij,nj->ni", E, X - priors.target)
-    vtpv += float(np.sum((priors.weight * dE * dE)[pt_ok]))
+    if C is not None:
+        cz = C @ z
+        vtpv += float(np.sum(wc * cz * cz))
+    vtpv += float(np.sum((priors.weight * st["dE"] ** 2)[pt_ok]))
     red = max(n_rows + n_prior - n_unk, 1)
     sigma0 = math.sqrt(vtpv / red)
-    Nxx = np.zeros((n_pts, 3, 3))
-    for li in lins:
-        pidx = obs_point[li.obs]
-        sw = w[li.obs]
-        np.add.at(Nxx, pidx, np.einsum("nki,nk,nkj->nij", li.Jx, np.repeat(sw[:, None], 2, 1),
-                                       li.Jx))
-    Nxx += np.einsum("nki,nk,nkj->nij", E, priors.weight, E)
+    E = st["E"]
+    Nxx = _point_normals(st["JX"], w, psum, E, priors, st["dem_res"], dem_weight, tie_mask)
     Nxx[~pt_ok] += np.eye(3)
     cov_ecef = inv3(Nxx + 1e-12 * np.eye(3)) * sigma0 ** 2
     cov = np.einsum("nij,njk,nlk->nil", E, cov_ecef, E)
+    gsig = None
+    if vce_groups is not None and factors is not None and sysm is not None:
+        _, gsig = _variance_factors(st, sysm, vce_groups, vce_local_params, factors,
+                                    n_groups_vce)
     out = SolveResult(z, X, ~active, res.copy(), sigma0, float(red), it, converged, reason,
-                      cov, pt_ok, hist, lins)
+                      cov, pt_ok, hist, st["lins"], factors, gsig, float(st["cost"]))
     if not converged and raise_on_failure:
         raise ConvergenceError(f"block adjustment did not converge: {reason} (last steps: "
                                f"parameters {hist[-1].get('step_z', float('nan')):.2e} sigma, "
@@ -439,28 +646,47 @@ def solve(
     return out
 
 
+def _variance_factors(st: dict[str, Any], sysm: _System, groups: np.ndarray,
+                      local_params: np.ndarray | None, factors: np.ndarray, n_groups: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """New weight factors per group and the group sigmas (px) (module docstring)."""
+    res, w, active = st["res"], st["w"], st["active"]
+    r0 = np.where(np.isfinite(res), res, 0.0)
+    vpv = np.bincount(groups, weights=w * np.sum(r0 ** 2, axis=1), minlength=n_groups)
+    red = np.bincount(groups, weights=np.where(active, 2.0 - sysm.tr_pt, 0.0),
+                      minlength=n_groups)
+    if local_params is not None:
+        red = red - local_params
+    red = np.maximum(red, 1.0)
+    var = vpv / red  # in units of the current weights
+    var_all = float(np.sum(vpv) / np.sum(red))
+    f_new = factors * var_all / np.maximum(var, 1e-30)
+    return f_new, np.sqrt(var / factors)
+
+
 def intersect_points(
-    project_lin: Any, X0: np.ndarray, obs_point: np.ndarray, n_iter: int = 8
+    project_lin: Any, X0: np.ndarray, obs_point: np.ndarray, n_iter: int = 8,
+    tol: float = 1e-4,
 ) -> np.ndarray:
     """Multi-image forward intersection: Gauss-Newton on the points only.
 
-    ``project_lin(X) -> (r (n_obs, 2) px, Jx (n_obs, 2, 3))`` for all observation rows.
+    ``project_lin(X) -> (r (n_obs, 2) px, Jx (n_obs, 2, 3))`` for all observation rows; stops
+    when the largest point step is below ``tol`` (m).
     """
     X = X0.copy()
     n = X.shape[0]
+    psum = PointSum(obs_point, n)
     for _ in range(n_iter):
         r, Jx = project_lin(X)
         ok = np.all(np.isfinite(r), axis=1)
         r = np.where(ok[:, None], r, 0.0)
         Jx = np.where(ok[:, None, None], Jx, 0.0)
-        N = np.zeros((n, 3, 3))
-        b = np.zeros((n, 3))
-        np.add.at(N, obs_point, np.einsum("nki,nkj->nij", Jx, Jx))
-        np.add.at(b, obs_point, -np.einsum("nki,nk->ni", Jx, r))
+        N = psum(_ata2(Jx, Jx))
+        b = -psum(np.einsum("nki,nk->ni", Jx, r))
         tr = np.trace(N, axis1=1, axis2=2)
         N += (1e-9 * np.maximum(tr, 1e-12))[:, None, None] * np.eye(3)
         dX = np.einsum("nij,nj->ni", inv3(N), b)
         X = X + dX
-        if float(np.max(np.abs(dX), initial=0.0)) < 1e-4:
+        if float(np.max(np.abs(dX), initial=0.0)) < tol:
             break
     return X

@@ -45,3 +45,12 @@ def test_bad_ccd_segments(processing, provider, block_dir, tmp_path):
     with pytest.raises(QgsProcessingException, match="CCD segments"):
         processing.run(ALG, {"BLOCK": block_dir, "CCD_SEGMENTS": "three",
                              "OUTPUT_FOLDER": str(tmp_path / "x")})
+
+
+def test_compare_writes_both_models(processing, provider, block_dir, tmp_path):
+    out = str(tmp_path / "cmp")
+    res = processing.run(ALG, {"BLOCK": block_dir, "MODEL": 0, "ATTITUDE_ORDER": 4,
+                               "COMPARE": True, "OUTPUT_FOLDER": out})
+    html = open(res["REPORT"], encoding="utf-8").read()
+    assert "Model: egsm" in html and "Model: rfm-affine" in html
+    assert os.path.isfile(os.path.join(out, "rfm-affine", "residuals.csv"))

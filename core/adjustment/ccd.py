@@ -1,0 +1,103 @@
+"""CCD segment joints from the residual distribution along the CCD line (seed Section V-B).
+
+A recovered EGSM has one CCD segment (an RPC cannot hold segment steps), so
+``ccd_segments="auto"`` looks for the joints in the residuals of a first adjustment with one
+quadratic segment per sensor: at a joint of a butted CCD the along-track (dx) and along-CCD
+(dy) positions of the detectors jump, the residuals of both image coordinates step there.
+
+Test statistic at a candidate joint ``s_j`` (every ``step_px`` along the CCD): straight lines
+fitted to the residuals (sample and line component) in ``[s_j - window, s_j)`` and
+``[s_j, s_j + window)``; the difference of the two fits at ``s_j`` divided by its standard
+error (from the scatter about the fits) gives ``z_s``, ``z_l``; ``chi2 = z_s^2 + z_l^2`` (2 dof).
+Joints are taken greedily by decreasing ``chi2`` above ``threshold`` (default 25: noise alone
+exceeds it with probability exp(-12.5) ~ 4e-6 per candidate), at least ``min_segment_px``
+apart, then refined to the best position within +-``step_px`` on a 1 px grid. The adjustment
+(:func:`egsm.core.adjustment.adjust_block`) takes one joint per sensor and round, re-adjusts
+with it (the new segment's own quadratic absorbs the smooth shapes a single quadratic leaves,
+which a local straight-line test can mistake for steps) and looks again, up to
+``max_joints`` rounds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _line_fit_end(x: np.ndarray, y: np.ndarray, x0: float) -> tuple[float, float]:
+    """Value at ``x0`` of the straight line fitted to (x, y) and its standard error."""
+    n = x.size
+    if n < 8:
+        return np.nan, np.inf
+    xm = x.mean()
+    dx = x - xm
+    sxx = float(dx @ dx)
+    if sxx <= 0:
+        return np.nan, np.inf
+    b = float(dx @ (y - y.mean())) / sxx
+    a = float(y.mean())
+    v = y - (a + b * dx)
+    s2 = float(v @ v) / max(n - 2, 1)
+    val = a + b * (x0 - xm)
+    se = np.sqrt(s2 * (1.0 / n + (x0 - xm) ** 2 / sxx))
+    return val, se
+
+
+def step_statistic(s: np.ndarray, res: np.ndarray, s_j: float, window: float) -> float:
+    """chi2 (2 dof) of a step of the residuals ``res`` (n, 2) px at sample ``s_j``."""
+    chi = 0.0
+    left = (s >= s_j - window) & (s < s_j)
+    right = (s >= s_j) & (s < s_j + window)
+    for k in range(2):
+        vl, el = _line_fit_end(s[left], res[left, k], s_j)
+        vr, er = _line_fit_end(s[right], res[right, k], s_j)
+        if not (np.isfinite(vl) and np.isfinite(vr)):
+            return 0.0
+        chi += (vl - vr) ** 2 / (el ** 2 + er ** 2)
+    return float(chi)
+
+
+def detect_joints(s: np.ndarray, res: np.ndarray, width: float, *, window: float | None = None,
+                  step_px: float | None = None, threshold: float = 25.0,
+                  min_segment_px: float | None = None, max_joints: int = 12
+                  ) -> tuple[list[float], list[tuple[float, float]]]:
+    """Joints (sample px, sorted) of one sensor's CCD from its residuals (module docstring).
+
+    Args:
+        s: (n,) sample coordinates (px) of the used observations of all images of the sensor.
+        res: (n, 2) their residuals (sample, line) px.
+        width: CCD width (px).
+        window: half-width of the fits (default: width / 24, at least 64 px).
+        step_px: candidate spacing (default window / 4).
+        threshold: chi2 (2 dof) for a joint.
+        min_segment_px: shortest segment (default 2 * window).
+
+    Returns:
+        (joints, [(position, chi2), ...] of the accepted joints).
+    """
+    s = np.asarray(s, float)
+    res = np.asarray(res, float)
+    ok = np.all(np.isfinite(res), axis=1) & np.isfinite(s)
+    s, res = s[ok], res[ok]
+    order = np.argsort(s)
+    s, res = s[order], res[order]
+    window = float(window or max(64.0, width / 24.0))
+    step_px = float(step_px or window / 4.0)
+    min_seg = float(min_segment_px or 2.0 * window)
+    cand = np.arange(min_seg, width - min_seg + 1e-9, step_px)
+    chi = np.array([step_statistic(s, res, c, window) for c in cand])
+    joints: list[tuple[float, float]] = []
+    taken = np.zeros(cand.size, bool)
+    for k in np.argsort(chi)[::-1]:
+        if chi[k] < threshold or len(joints) >= max_joints:
+            break
+        if taken[k]:
+            continue
+        if any(abs(cand[k] - j) < min_seg for j, _ in joints):
+            continue
+        # refine on a 1 px grid within +- step_px
+        fine = np.arange(cand[k] - step_px, cand[k] + step_px + 0.5, 1.0)
+        fchi = np.array([step_statistic(s, res, c, window) for c in fine])
+        best = float(fine[int(np.argmax(fchi))])
+        joints.append((best, float(np.max(fchi))))
+        taken |= np.abs(cand - cand[k]) < min_seg
+    return sorted(j for j, _ in joints), sorted(joints)

@@ -1,0 +1,110 @@
+"""Round-2 features on the simulator's ZY-3-like block: pass-shared jitter with given and
+searched frequencies, the RPC-input path (EGSM recovered from the vendor RPCs, CCD joints
+detected from the residuals), variance components per image, the side-by-side report."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from egsm.core.adjustment import Block, adjust_block
+from egsm.core.simulate import simulate_block
+
+NOISE = 0.3
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return simulate_block("zy3", None, seed=1, n_tie=3000, noise_px=NOISE)
+
+
+def truth_rms(sim, models):
+    """RMS (px) over all images of model(true ground) - noise-free true image coordinates."""
+    ob, pt = sim.observations, sim.points
+    pi = pt.index()
+    r = np.array([pi[p] for p in ob.point_id])
+    d2 = []
+    for iid in sim.image_ids:
+        m = ob.image_id == iid
+        s, l_ = models[iid].project(pt.lon[r[m]], pt.lat[r[m]], pt.height[r[m]])
+        d2.append((s - ob.sample_true[m]) ** 2 + (l_ - ob.line_true[m]) ** 2)
+    return float(np.sqrt(np.mean(np.concatenate(d2))))
+
+
+def test_pass_shared_given_frequencies_close_to_truth(sim):
+    per_image = adjust_block(sim, "egsm", dem=True, pass_shared=False)
+    shared = adjust_block(sim, "egsm", dem=True, pass_shared=True, jitter_frequencies=[0.6, 0.2])
+    e_img, e_sh = truth_rms(sim, per_image.models), truth_rms(sim, shared.models)
+    # the issue's target is 0.10 px; the floor of this block is the image noise of its 20 GCPs
+    # (the datum), ~0.1 px: allow 10 % over it, and require a clear gain over the paper model
+    assert e_sh < 0.11, e_sh
+    assert e_sh < 0.7 * e_img, (e_sh, e_img)
+    assert abs(shared.sigma0 - NOISE) / NOISE < 0.05
+
+
+def test_pass_shared_auto_finds_the_roll_jitter(sim):
+    res = adjust_block(sim, "egsm", dem=True, pass_shared="auto")
+    assert res.jitter, res.messages
+    f = sorted({t["frequency_hz"] for terms in res.jitter.values() for t in terms})
+    # the 1 px roll jitter at 0.6 Hz (fringes of the gapped pass time axis are 1/60 Hz apart)
+    assert min(abs(np.array(f) - 0.6)) < 0.004, f
+    assert any("margin" in m for m in res.messages)
+    assert res.jitter_scan and all(np.isfinite(r["cost"]) for r in res.jitter_scan)
+    # the adjusted models carry the jitter
+    assert all(m.periodic for m in res.models.values())
+
+
+def test_rpc_input_path_and_ccd_joints(sim):
+    """Only the vendor RPCs: base models recovered from them (one CCD segment each); joints
+    found in the residuals lie on true segment joints; figures comparable to the path from
+    the nominal physical models."""
+    blk = Block.from_simulated(sim, models="rpc")
+    assert all(im.model is None for im in blk.images)
+    res = adjust_block(blk, "egsm", dem=True, pass_shared=False)
+    assert res.converged
+    assert abs(res.sigma0 - NOISE) / NOISE < 0.05
+    ref = adjust_block(sim, "egsm", dem=True, pass_shared=False)
+    for comp in ("XY", "Z"):
+        assert res.check_stats[comp]["rmse"] < 1.25 * ref.check_stats[comp]["rmse"], comp
+    assert truth_rms(sim, res.models) < 1.3 * truth_rms(sim, ref.models)
+    assert res.ccd_nodes, res.messages
+    for iid, m in res.models.items():
+        cam_true = sim.true_model(iid).camera
+        true_joints = [sg.first for sg in cam_true.segments[1:]]
+        for j in res.ccd_nodes.get(m.camera.name, []):
+            assert min(abs(j - t) for t in true_joints) < 20.0, (iid, j, true_joints)
+
+
+def test_variance_components_find_the_noisy_image(sim):
+    blk = Block.from_simulated(sim)
+    rng = np.random.default_rng(11)
+    noisy = blk.obs_image == "S2_FWD"
+    s = blk.obs_sample.copy()
+    l_ = blk.obs_line.copy()
+    s[noisy] += rng.normal(0.0, NOISE * np.sqrt(3.0), noisy.sum())  # total sigma 2 x NOISE
+    l_[noisy] += rng.normal(0.0, NOISE * np.sqrt(3.0), noisy.sum())
+    blk2 = Block(blk.images, blk.obs_point, blk.obs_image, s, l_, blk.obs_sigma, blk.pt_id,
+                 blk.pt_lon, blk.pt_lat, blk.pt_h, blk.pt_role, blk.pt_sigma_xy,
+                 blk.pt_sigma_h, dem=blk.dem)
+    res = adjust_block(blk2, "egsm", dem=True, pass_shared=False)
+    vc = res.variance_components
+    assert set(vc) == set(sim.image_ids)
+    assert vc["S2_FWD"]["sigma_px"] == pytest.approx(2 * NOISE, rel=0.15)
+    others = [v["sigma_px"] for k, v in vc.items() if k != "S2_FWD"]
+    assert np.allclose(others, NOISE, rtol=0.1), others
+    # its weight relative to the others ~ 1/4
+    wf = vc["S2_FWD"]["weight_factor"] / np.mean([v["weight_factor"] for k, v in vc.items()
+                                                   if k != "S2_FWD"])
+    assert wf == pytest.approx(0.25, rel=0.3)
+
+
+def test_compare_report_side_by_side(sim, tmp_path):
+    res = adjust_block(sim, "egsm", dem=True, pass_shared=False, attitude_order=4,
+                       compare=True)
+    assert res.other is not None and res.other.model == "rfm-affine"
+    files = res.write(tmp_path)
+    html = (tmp_path / "report.html").read_text()
+    assert "Model: egsm" in html and "Model: rfm-affine" in html
+    assert html.count("data:image/png;base64") >= 5
+    assert any(k.startswith("rfm-affine:model:") for k in files)
+    assert (tmp_path / "rfm-affine" / "residuals.csv").is_file()
