@@ -31,6 +31,7 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
     """Adjust a block folder (exchange format) and write models, residuals, points, report."""
 
     BLOCK = "BLOCK"
+    MODELS_FOLDER = "MODELS_FOLDER"
     MODEL = "MODEL"
     AFFINE = "AFFINE"
     ATTITUDE_ORDER = "ATTITUDE_ORDER"
@@ -86,6 +87,10 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
     def initAlgorithm(self, config=None):  # noqa: N802
         self.addParameter(QgsProcessingParameterFile(
             self.BLOCK, self.tr("Block folder"), behavior=QgsProcessingParameterFile.Folder))
+        self.addParameter(QgsProcessingParameterFile(
+            self.MODELS_FOLDER, self.tr("Base EGSMs: folder of <image_id>_egsm.json (e.g. the "
+                                        "output of egsm:recoversensormodel; empty = recover)"),
+            behavior=QgsProcessingParameterFile.Folder, optional=True))
         self.addParameter(QgsProcessingParameterEnum(
             self.MODEL, self.tr("Model"), options=[self.tr(t) for t in _MODEL_TITLES],
             defaultValue=0))
@@ -133,10 +138,16 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.adjustment import adjust_block
+        from ..core.adjustment.block import read_block
 
         folder = self.parameterAsFile(parameters, self.BLOCK, context)
         if not folder or not os.path.isdir(folder):
             raise QgsProcessingException(self.tr("Block folder not found: {}").format(folder))
+        models_dir = self.parameterAsFile(parameters, self.MODELS_FOLDER, context) or None
+        if models_dir and not os.path.isdir(models_dir):
+            raise QgsProcessingException(self.tr(
+                "MODELS_FOLDER {} is not a folder.").format(models_dir))
+        block = self.run_core(read_block, folder, models_dir=models_dir)
         model = MODELS[self.parameterAsEnum(parameters, self.MODEL, context)]
         affine = AFFINE[self.parameterAsEnum(parameters, self.AFFINE, context)]
         order = self.parameterAsInt(parameters, self.ATTITUDE_ORDER, context)
@@ -166,7 +177,7 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         os.makedirs(out, exist_ok=True)
         feedback.pushInfo(self.tr("Adjusting {} with the {} model").format(folder, model))
         res = self.run_core(
-            adjust_block, folder, model, control=control, affine=affine,
+            adjust_block, block, model, control=control, affine=affine,
             attitude_order=order or None, ccd_segments=ccd, pass_shared=pass_shared,
             dem=True if use_dem else None, robust=robust, variance_components=vce or False,
             compare=compare, feedback=self.core_feedback(feedback))

@@ -277,12 +277,18 @@ def _floats(col: list[str], path: str, name: str) -> np.ndarray:
     return out
 
 
-def read_block(folder: str | os.PathLike[str], *, models: bool = True) -> Block:
+def read_block(
+    folder: str | os.PathLike[str],
+    *,
+    models: bool = True,
+    models_dir: str | os.PathLike[str] | None = None,
+) -> Block:
     """Read a block folder in the exchange format (see :mod:`egsm.core.simulate.block`).
 
     ``images.csv`` paths may point at rasters carrying RPC tags or at RPC files; an EGSM JSON
-    ``<image_id>_egsm.json`` next to the raster (or a ``model`` column naming one) is attached
-    as the image's model when ``models`` is True. ``dem.tif`` in the folder is attached as the
+    ``<image_id>_egsm.json`` in ``models_dir`` (e.g. the output folder of the recovery), else
+    next to the raster (or a ``model`` column naming one) is attached as the image's model when
+    ``models`` is True. ``dem.tif`` in the folder is attached as the
     block DEM (used only when asked).
     """
     from ..rpc.model import RPCModel
@@ -308,14 +314,17 @@ def read_block(folder: str | os.PathLike[str], *, models: bool = True) -> Block:
         mcol = cols.get("model", [""] * len(cols["image_id"]))[k]
         cand = [os.path.join(folder, mcol)] if mcol else [
             os.path.join(os.path.dirname(path), f"{iid}_egsm.json")]
+        if models_dir is not None:
+            cand.insert(0, os.path.join(os.fspath(models_dir), f"{iid}_egsm.json"))
         if models:
             for c in cand:
                 if os.path.isfile(c):
                     from ..egsm.model import EgsmModel
 
                     model = EgsmModel.read_json(c)
-        images.append(BlockImage(iid, sensor or "sensor", path, rpc, model,
-                                 getattr(rpc, "width", None), getattr(rpc, "height", None)))
+                    break
+        width, height = rpc.raster_size()  # the raster's, else the RPC normalisation box
+        images.append(BlockImage(iid, sensor or "sensor", path, rpc, model, width, height))
     p_obs = os.path.join(folder, "observations.csv")
     oc = _read_csv(p_obs, ("point_id", "image_id", "sample", "line"), "observation table")
     n = len(oc["point_id"])
