@@ -20,6 +20,21 @@ def _load(name: str):
     return mod
 
 
+def _sections(text: str) -> dict[str, str]:
+    """Sections of a previous results.md by bench name: a ``## `` heading naming
+    ``<name>.py`` starts a bench's part; headings that name none continue the previous one."""
+    out: dict[str, str] = {}
+    cur = None
+    for chunk in text.split("\n## ")[1:]:
+        head = chunk.splitlines()[0]
+        for name in BENCHES:
+            if f"{name}.py" in head:
+                cur = name
+        if cur is not None:
+            out[cur] = out.get(cur, "") + "## " + chunk.rstrip() + "\n\n"
+    return out
+
+
 def main() -> int:
     from osgeo import gdal
 
@@ -33,11 +48,19 @@ def main() -> int:
         "",
     ]
     only = sys.argv[1:] or BENCHES
-    for name in only:
-        parts.append(_load(name).run())
     out = HERE / "results.md"
+    # a partial run (names given) replaces only its own sections; the others are kept
+    kept = _sections(out.read_text()) if out.exists() and sys.argv[1:] else {}
+    fresh = {}
+    for name in only:
+        fresh[name] = _load(name).run().strip() + "\n"
+    for name in BENCHES:
+        if name in fresh:
+            parts.append(fresh[name])
+        elif name in kept:
+            parts.append(kept[name])
     out.write_text("\n".join(parts))
-    print("\n".join(parts))
+    print("\n".join(fresh.values()))
     print(f"written {out}")
     return 0
 
