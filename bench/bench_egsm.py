@@ -240,7 +240,8 @@ def run(limit: int | None = None, tsv: str | None = None) -> str:
     """Markdown section for bench/results.md."""
     rows = []
     if not SHARED.exists():
-        return "## EGSM recovery (bench/bench_egsm.py)\n\n../shared/data/rpc not present: skipped.\n"
+        return ("## EGSM recovery (bench/bench_egsm.py)\n\n"
+                "../shared/data/rpc not present: skipped.\n")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for rel, rpc in models(limit):
@@ -253,7 +254,8 @@ def run(limit: int | None = None, tsv: str | None = None) -> str:
             wr = csv.DictWriter(fh, keys, delimiter="\t")
             wr.writeheader()
             wr.writerows(rows)
-    parts = ["## EGSM recovery from RPCs (bench/bench_egsm.py; Table III protocol, all real files)", ""]
+    parts = ["## EGSM recovery from RPCs (bench/bench_egsm.py; Table III protocol, all real "
+             "files)", ""]
     parts += summarise(rows)
     parts += ["", *table(rows), ""]
     if vrows:
