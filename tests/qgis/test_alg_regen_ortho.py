@@ -146,7 +146,8 @@ def test_chain_by_folders_and_load_styled(processing, scene, tmp_path):
         "INPUT_FOLDER": str(models), "OUTPUT_FOLDER": out, "HEIGHT_MIN": hr[0],
         "HEIGHT_MAX": hr[1]})
     assert res["N_MODELS"] == 1 and res["N_GRIDS"] == 1
-    summary = __import__("json").load(open(os.path.join(out, "regeneration.json")))
+    with open(os.path.join(out, "regeneration.json"), encoding="utf-8") as fh:
+        summary = __import__("json").load(fh)
     assert summary[0]["image_id"] == iid and summary[0]["grid_written"] is True
     explicit = processing.run("egsm:orthorectify", {
         "INPUT": scene["image"], "RPC": res["RPC_FILE"], "GRID": res["GRID_FILE"],
