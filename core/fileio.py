@@ -6,9 +6,13 @@ a cancel never leaves a half-written output under the final name, and inputs are
 
 from __future__ import annotations
 
+import math
 import os
 import uuid
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from .errors import InputError
 
@@ -35,3 +39,21 @@ def atomic_write_text(path: str | os.PathLike, text: str, *, encoding: str = "ut
         if isinstance(exc, OSError):
             raise InputError(f"{p}: cannot write ({exc}).") from exc
         raise
+
+
+def jsonable(v: Any) -> Any:
+    """``v`` with numpy scalars/arrays made plain Python and non-finite floats made ``None``
+    (strict JSON has no NaN); dict keys become strings. For every JSON summary egsm writes."""
+    if isinstance(v, dict):
+        return {str(k): jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return jsonable(v.tolist())
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, (np.floating, float)):
+        return float(v) if math.isfinite(float(v)) else None
+    return v

@@ -73,6 +73,7 @@ from numpy.polynomial import chebyshev as C
 
 from ..errors import InputError
 from ..feedback import Feedback, ensure_feedback
+from ..fileio import jsonable
 from ..sensor.camera import Camera, CCDSegment
 from ..sensor.frames import angles_from_matrix, orbital_frame, rotation_matrix
 from .diagnostics import analyse_rpc
@@ -686,7 +687,7 @@ def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines
         "agile": bool(agile),
         "ccd_distortion": bool(a2_kept),
         "ccd_bending_px": a2,
-        "line_delay": _jsonable(dict(delay_info, model_coefficients_lines=list(delay_coef))),
+        "line_delay": jsonable(dict(delay_info, model_coefficients_lines=list(delay_coef))),
         "line_domain_px": [l0, l1],
         "sample_domain_px": [s0, s1],
         "grid": [int(grid.lines.size), int(grid.samples.size), int(grid.heights.size)],
@@ -708,27 +709,11 @@ def _recover(rpc_model, orbit_order, attitude_order, ccd_distortion, fb, n_lines
     model = EgsmModel(
         image_id=str(image_id), camera=camera, height=int(height), line_center=lc,
         line_half=lh, orbit=orbit, attitude=att, t0=t0, dt=dt, epoch_utc=epoch,
-        meta={"source_rpc": rpc_model.source, "recovery": _jsonable(recovery)},
+        meta={"source_rpc": rpc_model.source, "recovery": jsonable(recovery)},
         line_delay=delay_coef,
     )
     fb.set_progress(100)
     return model
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, (np.floating, float)):
-        return None if not math.isfinite(float(v)) else float(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    return v
 
 
 def recover_files(
@@ -793,7 +778,7 @@ def recover_files(
                else RecoveryResult(image_id, rpc, model))
         out = os.path.join(out_dir, f"{image_id}_egsm.json")
         if res.stats is not None:
-            model.meta["recovery"]["table3"] = _jsonable(res.stats.to_dict())
+            model.meta["recovery"]["table3"] = jsonable(res.stats.to_dict())
         model.write_json(out)
         res.output = out
         results.append(res)

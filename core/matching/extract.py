@@ -51,7 +51,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import InputError
 from ..feedback import Feedback, ensure_feedback
-from ..fileio import atomic_write_text, temp_path
+from ..fileio import atomic_write_text, jsonable, temp_path
 from .correlate import match_points, spline_coefficients
 from .features import InterestPoints, build_pyramid, interest_points
 from .images import ImageEntry, load_images, read_pixels
@@ -873,20 +873,8 @@ def write_outputs(result: TiePointResult, entries: Sequence[ImageEntry],
     files["tie_points_json"] = js
     summary = result.to_dict()
     summary["files"] = files
-    atomic_write_text(js, json.dumps(_jsonable(summary), indent=1))
+    atomic_write_text(js, json.dumps(jsonable(summary), indent=1))
     return files
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 #: GeoPackage fields: (name, OGR type, TieTracks attribute).

@@ -54,7 +54,7 @@ from osgeo import gdal
 from ..dem import write_dem_geotiff
 from ..errors import EgsmError, InputError
 from ..feedback import Feedback, ensure_feedback
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_text, jsonable
 from ..rpc.fit import FitReport
 from ..rpc.model import RPCModel
 from .render import Texture, ortho_grid, render_image, render_orthophoto
@@ -417,8 +417,8 @@ def write_block(
         "format_version": FORMAT_VERSION,
         "scenario": sc.name,
         "seed": sc.seed,
-        "params": _jsonable(sc.params),
-        "options": _jsonable(block.options),
+        "params": jsonable(sc.params),
+        "options": jsonable(block.options),
         "region": list(sc.region),
         "height_range": list(sc.height_range),
         "render": sc.render,
@@ -454,16 +454,6 @@ def write_block(
     atomic_write_text(os.path.join(out, "README.txt"), readme)
     fb.set_progress(100)
     return {k: os.path.join(out, v) for k, v in files.items()}
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
 
 
 # ------------------------------------------------------------------------------------------------
