@@ -50,7 +50,7 @@ from osgeo import gdal, gdal_array, osr
 from pyproj.transformer import TransformerGroup
 
 from .errors import DEMError, EgsmWarning
-from .fileio import temp_path
+from .fileio import atomic_output
 from .geodesy import transformer
 
 __all__ = [
@@ -698,7 +698,6 @@ def write_dem_geotiff(
         gdal_type = None
     if gdal_type is None:
         raise DEMError(f"write_dem_geotiff({path}): unsupported dtype {arr.dtype}")
-    tmp = str(temp_path(path))
     wkt = None
     if epsg is not None:
         srs = osr.SpatialReference()
@@ -706,28 +705,22 @@ def write_dem_geotiff(
         if err != 0:
             raise DEMError(f"write_dem_geotiff({path}): unknown CRS {epsg!r}")
         wkt = srs.ExportToWkt()
-    try:
-        with _gdal_quiet():
-            drv = gdal.GetDriverByName("GTiff")
-            ds = drv.Create(
-                tmp, arr.shape[1], arr.shape[0], 1, gdal_type, ["COMPRESS=DEFLATE", "TILED=YES"]
-            )
-            if ds is None:
-                raise DEMError(f"cannot create {path}{_gdal_msg()}")
-            ok = ds.SetGeoTransform([float(v) for v in geotransform]) == 0
-            if wkt is not None:
-                ok &= ds.SetProjection(wkt) == 0
-            band = ds.GetRasterBand(1)
-            if nodata is not None:
-                ok &= band.SetNoDataValue(float(nodata)) == 0
-            ok &= band.WriteArray(arr) == 0
-            ds.FlushCache()
-            ds = None
-            if not ok:
-                raise DEMError(f"cannot write {path}{_gdal_msg()}")
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        raise
+    with atomic_output(path) as tmp, _gdal_quiet():
+        drv = gdal.GetDriverByName("GTiff")
+        ds = drv.Create(
+            tmp, arr.shape[1], arr.shape[0], 1, gdal_type, ["COMPRESS=DEFLATE", "TILED=YES"]
+        )
+        if ds is None:
+            raise DEMError(f"cannot create {path}{_gdal_msg()}")
+        ok = ds.SetGeoTransform([float(v) for v in geotransform]) == 0
+        if wkt is not None:
+            ok &= ds.SetProjection(wkt) == 0
+        band = ds.GetRasterBand(1)
+        if nodata is not None:
+            ok &= band.SetNoDataValue(float(nodata)) == 0
+        ok &= band.WriteArray(arr) == 0
+        ds.FlushCache()
+        ds = None
+        if not ok:
+            raise DEMError(f"cannot write {path}{_gdal_msg()}")
     return path

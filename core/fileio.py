@@ -6,9 +6,11 @@ a cancel never leaves a half-written output under the final name, and inputs are
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -57,3 +59,20 @@ def jsonable(v: Any) -> Any:
     if isinstance(v, (np.floating, float)):
         return float(v) if math.isfinite(float(v)) else None
     return v
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike) -> Iterator[str]:
+    """``with atomic_output(path) as tmp:`` write the file (any writer: GDAL, OGR, text) to
+    ``tmp``; on success it replaces ``path``, on any exception ``tmp`` and its GDAL side files
+    (``.aux.xml``) are removed and the exception propagates (``path`` is never half-written)."""
+    final = os.fspath(path)
+    tmp = str(temp_path(final))
+    try:
+        yield tmp
+        os.replace(tmp, final)
+    except BaseException:
+        for f in (tmp, tmp + ".aux.xml"):
+            with contextlib.suppress(OSError):
+                os.remove(f)
+        raise

@@ -45,7 +45,7 @@ import numpy as np
 
 from ..errors import InputError, RPCFormatError
 from ..feedback import Feedback, ensure_feedback
-from ..fileio import temp_path
+from ..fileio import atomic_output
 
 __all__ = [
     "GRID_CONVENTION",
@@ -306,10 +306,9 @@ class CorrectionGrid:
         parent = os.path.dirname(os.path.abspath(p))
         if not os.path.isdir(parent):
             raise InputError(f"{p}: the folder {parent} does not exist.")
-        tmp = str(temp_path(p))
         lds, ldl = self._layers()
         ny, nx = self.shape
-        try:
+        with atomic_output(p) as tmp:
             drv = gdal.GetDriverByName("GTiff")
             ds = drv.Create(tmp, nx, ny, 2 * self.n_layers, gdal.GDT_Float64,
                             ["COMPRESS=DEFLATE", "PREDICTOR=3"])
@@ -332,12 +331,6 @@ class CorrectionGrid:
             ds = None
             if not ok:
                 raise InputError(f"{p}: GDAL could not write the grid ({gdal.GetLastErrorMsg()}).")
-            os.replace(tmp, p)
-        except BaseException:
-            for f in (tmp, tmp + ".aux.xml"):
-                if os.path.exists(f):
-                    os.remove(f)
-            raise
         return p
 
     @classmethod
