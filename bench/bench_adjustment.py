@@ -164,6 +164,19 @@ def _lsq_same_problem(sim: Any, max_nfev: int) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------------
 # 3. cheap synthetic blocks for the growth curve
 # ------------------------------------------------------------------------------------------------
+def _truth_rms(sim: Any, models: dict[str, Any]) -> float:
+    """RMS (px) of model(true ground) - noise-free true image coordinates, all images."""
+    ob, pt = sim.observations, sim.points
+    pi = pt.index()
+    r = np.array([pi[p] for p in ob.point_id])
+    d2 = []
+    for iid in sim.image_ids:
+        m = ob.image_id == iid
+        s, l_ = models[iid].project(pt.lon[r[m]], pt.lat[r[m]], pt.height[r[m]])
+        d2.append((s - ob.sample_true[m]) ** 2 + (l_ - ob.line_true[m]) ** 2)
+    return float(np.sqrt(np.nanmean(np.concatenate(d2))))
+
+
 def _cheap_block(n_images: int, ties_per_nadir: int = 300, seed: int = 3) -> Block:
     from egsm.core.egsm.model import from_pushbroom
     from egsm.core.simulate import build_scenario
@@ -250,23 +263,36 @@ def run() -> str:
     sim = simulate_block("zy3", None, seed=7, n_tie=40000, n_strips=12, strip_offset=0.8)
     t_sim = time.perf_counter() - t
     rows = []
-    for model, kw in (("egsm", {"attitude_order": 6, "pass_shared": False,
-                                "variance_components": False}),
-                      ("rfm-affine", {"variance_components": False})):
+    for label, model, kw in (
+            ("egsm per-image (paper), attitude order 6", "egsm",
+             {"attitude_order": 6, "pass_shared": False, "variance_components": False}),
+            ("egsm default (pass-shared jitter, searched)", "egsm",
+             {"variance_components": False}),
+            ("rfm-affine", "rfm-affine", {"variance_components": False})):
         res, dt = _adjust(sim, model, max_iter=15, **kw)
-        rows.append((model, res, dt))
+        rows.append((label, res, dt))
     out += [f"Paper scale: simulated ZY-3-like block, {len(sim.image_ids)} images, 40,000 tie "
             f"points, {sim.n_observations:,} observations (simulation {t_sim:.0f} s, not "
             "counted). Time = the whole `adjust_block` call.", "",
             "| model | time (s) | iterations | s / iteration | sigma0 (px) | check XY / Z RMSE "
-            "(m) | rejected | converged | peak RSS (MB) |", "|---|---|---|---|---|---|---|---|---|"]
-    for model, res, dt in rows:
+            "(m) | vs truth (px) | rejected | converged | peak RSS (MB) |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for label, res, dt in rows:
         s = res.summary()
-        out.append(f"| {model} | {dt:.1f} | {res.iterations} | "
+        out.append(f"| {label} | {dt:.1f} | {res.iterations} | "
                    f"{res.timings.get('solve', dt) / max(res.iterations, 1):.2f} | "
                    f"{res.sigma0:.4f} | {res.check_stats['XY']['rmse']:.2f} / "
-                   f"{res.check_stats['Z']['rmse']:.2f} | {s['n_rejected']} | {res.converged} | "
-                   f"{_rss_mb():.0f} |")
+                   f"{res.check_stats['Z']['rmse']:.2f} | {_truth_rms(sim, res.models):.3f} | "
+                   f"{s['n_rejected']} | {res.converged} | {_rss_mb():.0f} |")
+    out += ["", "vs truth: RMS over all observations of model(true ground) - noise-free true "
+            "image coordinates. The per-image model fits the noise (its sigma0) but, "
+            "without DEM control and with few GCPs over the 12 scenes, its attitude polynomials "
+            "trade a smooth block deformation (the datum defect of per-image polynomials: "
+            "fore/aft pitch of one ground point at different times); the pass-shared model "
+            "gives the cameras of a pass one attitude perturbation in time, which removes it. "
+            "Its time is dominated by the jitter-frequency search (`jitter_search`: "
+            f"{rows[1][1].timings.get('jitter_search', float('nan')):.0f} s); with given "
+            "frequencies it is one solve."]
     out.append("")
     lq = _lsq_same_problem(sim, max_nfev=6)
     out += ["Same EGSM problem (no outlier rejection) with `scipy.optimize.least_squares` "

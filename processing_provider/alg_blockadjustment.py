@@ -5,9 +5,12 @@ from __future__ import annotations
 import os
 
 from qgis.core import (
+    QgsProcessing,
+    QgsProcessingContext,
     QgsProcessingException,
     QgsProcessingOutputFile,
     QgsProcessingOutputNumber,
+    QgsProcessingOutputVectorLayer,
     QgsProcessingParameterBoolean,
     QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
@@ -49,6 +52,19 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
     CHECK_RMSE_XY = "CHECK_RMSE_XY"
     CHECK_RMSE_Z = "CHECK_RMSE_Z"
     ITERATIONS = "ITERATIONS"
+    POINTS_LAYER = "POINTS_LAYER"
+    TIE_POINTS_LAYER = "TIE_POINTS_LAYER"
+    RESIDUALS_LAYER = "RESIDUALS_LAYER"
+
+    #: (output, file written by AdjustmentResult.write, result key, style, display name)
+    LAYERS = (
+        ("POINTS_LAYER", "points.gpkg", "points_gpkg", "control_points",
+         "Control and check points"),
+        ("TIE_POINTS_LAYER", "tie_points.gpkg", "tie_points_gpkg", "tie_points",
+         "Adjusted tie points"),
+        ("RESIDUALS_LAYER", "residuals.gpkg", "residuals_gpkg", "residual_vectors",
+         "Residual vectors"),
+    )
 
     _name = "blockadjustment"
     _display_name = "Block adjustment (EGSM self-calibration / RFM affine)"
@@ -70,7 +86,8 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         "CCD segments: auto (the sensor model's segments), a count, or node positions in "
         "pixels separated by commas; none = no additional parameters.\n"
         "Pass-shared jitter: one jitter per pass on the pass time axis (images of a pass must "
-        "share the line-time axis).\n"
+        "share the line-time axis); Automatic = on when the images of a pass share it (the "
+        "core default), with the frequencies searched by the adjustment cost.\n"
         "Control point ids: comma-separated ids of points.csv used as GCPs (empty = every "
         "point with role control); the other points of points.csv are check points.\n"
         "Use the block DEM: constrain tie-point heights to dem.tif (sigma 5 m).\n"
@@ -81,7 +98,11 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         "side in report.html (the other's files in a sub-folder named after it).\n"
         "Outputs: adjusted models (<image_id>_egsm.json, or refined <image_id>_RPC.TXT for "
         "RFM affine), residuals.csv, points.csv, adjustment.gpkg (points and residual "
-        "layers), report.html (check-point tables, residual plots, attitude curves)."
+        "layers), report.html (check-point tables, residual plots, attitude curves), and three "
+        "layers loaded styled on completion: points.gpkg (control / check points: residual_px, "
+        "error_xy_m, error_z_m), tie_points.gpkg (n_views, sigma_m, residual_px, height) and "
+        "residuals.gpkg (one vector per observation along its image residual, 1 px drawn as "
+        "200 ground pixels; rejected flag)."
     )
 
     def initAlgorithm(self, config=None):  # noqa: N802
@@ -108,7 +129,7 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             defaultValue="auto"))
         adv.append(QgsProcessingParameterEnum(
             self.PASS_SHARED, self.tr("Pass-shared jitter"),
-            options=[self.tr("Automatic"), self.tr("Yes"), self.tr("No")], defaultValue=2))
+            options=[self.tr("Automatic"), self.tr("Yes"), self.tr("No")], defaultValue=0))
         adv.append(QgsProcessingParameterString(
             self.CONTROL, self.tr("Control point ids (empty = role control)"),
             defaultValue="", optional=True))
@@ -135,6 +156,9 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
                           (self.CHECK_RMSE_Z, "Check-point RMSE Z (m)"),
                           (self.ITERATIONS, "Iterations")):
             self.addOutput(QgsProcessingOutputNumber(key, self.tr(text)))
+        for key, _f, _k, _style, title in self.LAYERS:
+            self.addOutput(QgsProcessingOutputVectorLayer(
+                key, self.tr(title), QgsProcessing.TypeVectorAnyGeometry))
 
     def processAlgorithm(self, parameters, context, feedback):  # noqa: N802
         from ..core.adjustment import adjust_block
@@ -190,7 +214,17 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             "{:.3f} m, Z {:.3f} m").format(res.sigma0, res.iterations, s["n_rejected"],
                                           res.check_stats["XY"]["rmse"],
                                           res.check_stats["Z"]["rmse"]))
+        layers = {}
+        self._layer_styles = {}
+        for key, fname, rkey, style, title in self.LAYERS:
+            path = files.get(rkey) or os.path.join(out, fname)
+            uri = f"{path}|layername={fname[:-5]}"
+            layers[key] = uri
+            context.addLayerToLoadOnCompletion(uri, QgsProcessingContext.LayerDetails(
+                self.tr(title), context.project(), key))
+            self._layer_styles[uri] = (style, self.tr(title))
         return {
+            **layers,
             self.OUTPUT_FOLDER: out,
             self.REPORT: files.get("report", ""),
             self.SIGMA0: res.sigma0,
@@ -199,3 +233,13 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             self.CHECK_RMSE_Z: res.check_stats["Z"]["rmse"],
             self.ITERATIONS: res.iterations,
         }
+
+    def postProcessAlgorithm(self, context, feedback):  # noqa: N802
+        """Main thread: style the three result layers when they are loaded."""
+        from ..egsm_plugin.postprocessors import StylePostProcessor
+
+        for uri, (style, title) in getattr(self, "_layer_styles", {}).items():
+            if context.willLoadLayerOnCompletion(uri):
+                context.layerToLoadOnCompletionDetails(uri).setPostProcessor(
+                    StylePostProcessor.create(style, title))
+        return {}

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from .block import Block, BlockImage, read_block, read_point_layer, read_qgis_points
 from .core import AdjustmentResult, adjust_block
+from .layers import write_result_layers
 
 __all__ = ["adjust_block", "AdjustmentResult", "Block", "BlockImage", "read_block",
-           "read_point_layer", "read_qgis_points"]
+           "read_point_layer", "read_qgis_points", "write_result_layers"]

@@ -116,6 +116,9 @@ class AdjustmentResult:
     variance_components: dict[str, dict[str, float]] = field(default_factory=dict)
     jitter_scan: list[dict[str, float]] = field(default_factory=list)
     ccd_nodes: dict[str, list[float]] = field(default_factory=dict)
+    #: control points failing the (Bonferroni) misfit test: id -> statistic / threshold (> 1);
+    #: reported only (control observations are never rejected by the tie-point rule)
+    suspicious_control: dict[str, float] = field(default_factory=dict)
     other: AdjustmentResult | None = None
 
     def summary(self) -> dict[str, Any]:
@@ -133,7 +136,11 @@ class AdjustmentResult:
 
     def write(self, out_dir: str | os.PathLike[str], *, report: bool = True,
               layers: bool = True, other: AdjustmentResult | None = None) -> dict[str, str]:
-        """Write models, ``residuals.csv``, ``points.csv`` (+ GeoPackage layers), report.
+        """Write models, ``residuals.csv``, ``points.csv``, GeoPackage layers, report.
+
+        Layers (``layers=True``): ``adjustment.gpkg`` (all points and observations) and the
+        project-contract layers ``points.gpkg``, ``tie_points.gpkg``, ``residuals.gpkg``
+        (:mod:`.layers`; keys ``points_gpkg``, ``tie_points_gpkg``, ``residuals_gpkg``).
 
         ``other``: a second result (e.g. the RFM affine baseline; default :attr:`other`, set
         by ``adjust_block(..., compare=True)``) shown side by side in ``report.html``; its
@@ -385,6 +392,15 @@ def adjust_block(
                           sres.residuals[:, 0], sres.residuals[:, 1], rejected,
                           obs_role.astype(str))
     used = ~rejected & (obs_role != "check")
+    suspicious = {str(pids[k]): v for k, v in sorted(getattr(sres, "suspicious", {}).items(),
+                                                       key=lambda kv: -kv[1])}
+    if suspicious:
+        worst = next(iter(suspicious))
+        extra.setdefault("messages", []).append(
+            "suspicious control point(s) (misfit / test threshold, kept in the adjustment): "
+            + ", ".join(f"{p} {v:.1f}" for p, v in list(suspicious.items())[:20])
+            + f"; check {worst} first (its coordinates and image measurements): a wrong "
+            "control point also raises the misfit of its neighbours")
     timings["total"] = time.perf_counter() - t_start
     out = AdjustmentResult(
         model=model, models=models, points=points, residuals=residuals, sigma0=sres.sigma0,
@@ -396,7 +412,8 @@ def adjust_block(
         messages=list(blk.messages) + extra.get("messages", []), history=sres.history,
         timings=timings, options=opts,
         variance_components=extra.get("variance_components", {}),
-        jitter_scan=extra.get("jitter_scan", []), ccd_nodes=extra.get("ccd_nodes", {}))
+        jitter_scan=extra.get("jitter_scan", []), ccd_nodes=extra.get("ccd_nodes", {}),
+        suspicious_control=suspicious)
     if compare:
         other_model = "rfm-affine" if model == "egsm" else "egsm"
         try:

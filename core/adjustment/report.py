@@ -36,7 +36,10 @@ def write_outputs(res: Any, out_dir: str, *, report: bool = True, layers: bool =
                                         residuals_csv(res))
     files["points_csv"] = write_text(os.path.join(out_dir, "points.csv"), points_csv(res))
     if layers:
+        from .layers import write_result_layers
+
         files["gpkg"] = write_gpkg(res, os.path.join(out_dir, "adjustment.gpkg"))
+        files.update(write_result_layers(res, out_dir))
     if report:
         files["report"] = write_report(res, os.path.join(out_dir, "report.html"), other=other)
     return files

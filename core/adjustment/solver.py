@@ -24,11 +24,25 @@ damping raised; damping 0 while steps succeed, i.e. Gauss-Newton). Convergence: 
 change and the predicted (quadratic model) reduction below ``ftol``, or parameter and point
 steps below ``tol`` / 0.1 mm.
 
-Robust reweighting: once the relative cost change is below ``reject_rtol``, observations whose
-weighted residual norm exceeds ``reject_k`` robust sigmas (median of the norms of the 2-D
-residuals / sqrt(2 ln 2)) are rejected (weight 0; they may come back in a later round). At most
-``max_reject_rounds`` rounds; the set is frozen after that, or as soon as a round changes it by
-at most max(2, 1e-4 n_obs) observations, and the adjustment converges on the frozen set.
+Robust reweighting (data snooping on standardised residuals): once the relative cost change
+is below ``reject_rtol``, each image observation gets its redundancy number ``r_o`` (the point
+share ``2 - tr(w Jx N_p^-1 Jx^T)`` exact, the parameters' share ``n_par - tr(S^-1 (P_z + C^T W
+C))`` spread over the observations, :func:`_obs_redundancy`) and the statistic ``u_o = d_o w
+|v_o|^2 / r_o``, ``sigma^2 chi2(d_o)`` under the model with ``d_o`` = 1 for a point of two views
+(its residual space is one-dimensional) and 2 otherwise. The robust ``sigma^2`` is the median
+of ``u_o / median(chi2(d_o))``; an observation is rejected when ``u_o`` exceeds the ``chi2(d_o)``
+quantile of the tail probability of a 2-D Rayleigh at ``reject_k`` sigmas (4.3: 1e-4). Control
+points (points with priors) are never rejected by this rule: their image noise may differ from
+the tie points' (matched ties 0.05 px, hand-measured GCPs 0.3 px); they get their own test
+(:func:`_suspicious_control`, reported in ``SolveResult.suspicious``). Rejected observations
+get weight 0 and may come back in a later round. At most ``max_reject_rounds`` rounds; the set
+is frozen after that, or as soon as a round changes it by at most max(2, 1e-4 n_obs)
+observations, and the adjustment converges on the frozen set.
+
+A posteriori sigma0 (px): ``sqrt(v^T P v / r)`` over the image observations with ``r`` the sum
+of their redundancy numbers; pseudo-observations and point priors are left out of both (a weak
+prior keeps almost all of its redundancy but adds almost nothing to ``v^T P v``, which would
+bias sigma0 low by ~n_par / r).
 
 Variance components (optional, ``vce_groups``): after convergence the a posteriori variance of
 the image observations of each group (an image) is ``sigma_i^2 = v_i^T P v_i / r_i`` with the
@@ -114,6 +128,11 @@ class SolveResult:
     weight_factors: np.ndarray | None = None  # per vce group (None without VCE)
     group_sigma: np.ndarray | None = None  # a posteriori sigma (px) per vce group
     cost: float = math.nan
+    #: control points failing the outlier test of :func:`_suspicious_control`: point index ->
+    #: ratio of the point's standardised misfit to the test threshold (> 1)
+    suspicious: dict[int, float] = field(default_factory=dict)
+    #: (n_obs,) redundancy number of each 2-D image observation (sum of its two rows)
+    obs_redundancy: np.ndarray | None = None
 
 
 def enu_frames(X: np.ndarray) -> np.ndarray:
@@ -486,6 +505,9 @@ def solve(
     frozen = not robust
     psum = PointSum(obs_point, n_pts)
     has_prior = np.any(priors.weight > 0, axis=1)
+    gcp_obs = has_prior[obs_point]
+    n_views = np.bincount(obs_point[obs_w > 0], minlength=n_pts)[obs_point]
+    alpha = math.exp(-0.5 * reject_k ** 2)  # the tail of a 2-D Rayleigh at reject_k sigma
     cons = problem.constraints()
     if cons:
         rows = np.concatenate([np.full(len(idx), k) for k, (idx, _, _) in enumerate(cons)])
@@ -576,16 +598,16 @@ def solve(
                      "predicted_rel": pred / max(st["cost"], 1e-300)})
         fb.set_progress(min(95.0, 100.0 * it / max_iter))
         small = (rel < ftol and pred < ftol * st["cost"]) or (step_z < tol and step_x < 1e-4)
-        # robust rejection rounds
+        # robust rejection rounds (standardised residuals; control points never rejected)
         if not frozen and rel < reject_rtol:
             s = st["res"]
-            nrm = np.hypot(s[:, 0], s[:, 1]) * np.sqrt(obs_w_eff)
-            ok = st["active"] | (rejected & np.all(np.isfinite(s), axis=1))
-            ok_in = st["active"]
-            s_rob = float(np.median(nrm[ok_in])) / math.sqrt(2.0 * math.log(2.0)) if np.any(
-                ok_in) else 1.0
+            ok = (st["active"] | (rejected & np.all(np.isfinite(s), axis=1))) & ~gcp_obs
+            red_o, dof_o, _ = _obs_redundancy(problem, sysm, st, C, wc, obs_point, n_views)
+            u = _standardised(s, obs_w_eff, red_o, dof_o, st["active"])
+            s2 = _robust_scale2(u, dof_o, st["active"] & ~gcp_obs)
             # (floor: 0.01 px at sigma_ref, so that noise-free data keep their observations)
-            new_rej = (nrm > reject_k * max(s_rob, 1e-2)) & ok
+            s2 = max(s2, 1e-4)
+            new_rej = (u > s2 * _chi2_isf(alpha, dof_o)) & ok
             n_change = int(np.count_nonzero(new_rej != rejected))
             rounds += 1
             if n_change:
@@ -595,6 +617,7 @@ def solve(
                 frozen = True
             hist[-1]["rejection_round"] = rounds
             hist[-1]["rejection_changes"] = n_change
+            hist[-1]["robust_sigma"] = math.sqrt(s2)
             if n_change:
                 continue
         if not small:
@@ -616,18 +639,23 @@ def solve(
         break
     # -- final statistics at the current state -------------------------------------------------
     res, w, active, pt_ok = st["res"], st["w"], st["active"], st["pt_ok"]
-    vtpv = float(np.sum(w * np.sum(np.where(np.isfinite(res), res, 0.0) ** 2, axis=1)))
-    n_rows = 2 * int(active.sum())
-    n_unk = 3 * int(pt_ok.sum()) + problem.n_par
-    n_prior = int(np.count_nonzero(problem.prior_w)) + len(cons) + int(
-        np.count_nonzero(priors.weight[pt_ok]))
-    vtpv += float(np.sum(problem.prior_w * z * z))
-    if C is not None:
-        cz = C @ z
-        vtpv += float(np.sum(wc * cz * cz))
-    vtpv += float(np.sum((priors.weight * st["dE"] ** 2)[pt_ok]))
-    red = max(n_rows + n_prior - n_unk, 1)
+    r0 = np.where(np.isfinite(res), res, 0.0)
+    vtpv = float(np.sum(w * np.sum(r0 ** 2, axis=1)))
+    if sysm is not None:
+        red_o, dof_o, red_img = _obs_redundancy(problem, sysm, st, C, wc, obs_point, n_views)
+    else:  # no iteration made (max_iter 0): the counting estimate
+        n_unk = 3 * int(pt_ok.sum()) + problem.n_par
+        red_img = float(2 * int(active.sum()) - n_unk)
+        red_o = np.where(active, 2.0, 0.0)
+        dof_o = np.where(n_views <= 2, 1.0, 2.0)
+    # sigma0 of the image observations (px): their v^T P v over their redundancy (the sum of
+    # their redundancy numbers). The pseudo-observations and point priors are left out of
+    # both: a weak prior keeps almost all of its redundancy but, its sigma being generous,
+    # contributes almost nothing to v^T P v, which would bias sigma0 low.
+    red = max(red_img, 1.0)
     sigma0 = math.sqrt(vtpv / red)
+    suspicious = _suspicious_control(r0, w, st["dE"], priors, has_prior, obs_point, red_o,
+                                     dof_o, active, gcp_obs, sigma0 ** 2)
     E = st["E"]
     Nxx = _point_normals(st["JX"], w, psum, E, priors, st["dem_res"], dem_weight, tie_mask)
     Nxx[~pt_ok] += np.eye(3)
@@ -638,7 +666,8 @@ def solve(
         _, gsig = _variance_factors(st, sysm, vce_groups, vce_local_params, factors,
                                     n_groups_vce)
     out = SolveResult(z, X, ~active, res.copy(), sigma0, float(red), it, converged, reason,
-                      cov, pt_ok, hist, st["lins"], factors, gsig, float(st["cost"]))
+                      cov, pt_ok, hist, st["lins"], factors, gsig, float(st["cost"]),
+                      suspicious, red_o)
     if not converged and raise_on_failure:
         raise ConvergenceError(f"block adjustment did not converge: {reason} (last steps: "
                                f"parameters {hist[-1].get('step_z', float('nan')):.2e} sigma, "
@@ -662,6 +691,114 @@ def _variance_factors(st: dict[str, Any], sysm: _System, groups: np.ndarray,
     var_all = float(np.sum(vpv) / np.sum(red))
     f_new = factors * var_all / np.maximum(var, 1e-30)
     return f_new, np.sqrt(var / factors)
+
+
+
+# -- redundancy numbers, standardised residuals, outlier tests ------------------------------------
+def _chi2_isf(alpha: float, dof: np.ndarray) -> np.ndarray:
+    """Upper ``alpha`` quantile of chi2 with ``dof`` degrees of freedom (elementwise)."""
+    from scipy.stats import chi2
+
+    return np.asarray(chi2.isf(alpha, dof), float)
+
+
+def _prior_share(S: Any, prior_w: np.ndarray, C: sp.csr_matrix | None, wc: np.ndarray) -> float:
+    """``tr(S^-1 (P_z + C^T W_c C))``: the summed leverage of the parameter pseudo-observations
+    and constraints in the reduced system (so ``n_par - share`` is the parameters' share of
+    the redundancy taken from the image observations). Exact (inverse) for dense systems and
+    sparse ones up to 2000 parameters, else a Hutchinson estimate with 32 fixed probes (a
+    correction term: its ~1% scatter is far below the sampling scatter of sigma0)."""
+    n = int(prior_w.size)
+    if n == 0:
+        return 0.0
+    M = sp.diags(np.asarray(prior_w, float))
+    if C is not None and C.shape[0]:
+        M = M + (C.T.multiply(wc[None, :]).tocsr() @ C)
+    M = sp.csr_matrix(M)
+    solve_fn = _factor(S, 0.0)
+    if isinstance(S, np.ndarray) or n <= 2000:
+        Sinv = np.asarray(solve_fn(np.eye(n)))
+        return float(np.sum(M.multiply(Sinv.T)))
+    rng = np.random.default_rng(0)
+    V = rng.choice([-1.0, 1.0], size=(n, 32))
+    SV = np.column_stack([np.asarray(solve_fn(V[:, k])).ravel() for k in range(32)])
+    return float(np.mean(np.sum(SV * (M @ V), axis=0)))
+
+
+def _obs_redundancy(problem: Any, sysm: _System, st: dict[str, Any], C: sp.csr_matrix | None,
+                    wc: np.ndarray, obs_point: np.ndarray, n_views: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Redundancy numbers of the 2-D image observations.
+
+    ``r_o = 2 - tr(w Jx_o N_p^-1 Jx_o^T) - h_o^z``: the point share is exact (the 3x3 blocks);
+    the parameter share ``h^z``, whose sum over the image observations is ``n_par - tr(S^-1
+    (P_z + C^T W C))`` (:func:`_prior_share`), is spread over the observations in proportion
+    to their point-reduced redundancy. Returns ``(r_o (n_obs,), dof_o (n_obs,), sum r_o)``;
+    ``dof_o`` is the dimension of the observation's residual (1 for a point of two views, whose
+    residual space is one-dimensional, else 2). Inactive observations get ``r_o = dof_o``
+    (their residual is not shrunk by the adjustment)."""
+    active = st["active"]
+    pt_red = np.where(active, np.clip(2.0 - sysm.tr_pt, 0.0, 2.0), 0.0)
+    tot = float(np.sum(pt_red))
+    par = problem.n_par - _prior_share(sysm.S, problem.prior_w, C, wc)
+    red_img = max(tot - max(par, 0.0), 1.0)
+    f = red_img / tot if tot > 0 else 1.0
+    dof = np.where(n_views <= 2, 1.0, 2.0)
+    red_o = np.where(active, pt_red * f, dof)
+    return red_o, dof, red_img
+
+
+def _standardised(res: np.ndarray, w: np.ndarray, red_o: np.ndarray, dof: np.ndarray,
+                  active: np.ndarray) -> np.ndarray:
+    """``u_o = dof_o w_o |v_o|^2 / r_o``: under the model ``sigma^2 chi2(dof_o)`` (the squared
+    standardised residual ``v / (sigma sqrt(r))`` of the paper's data snooping, in 2-D)."""
+    r0 = np.where(np.isfinite(res), res, np.inf)
+    v2 = w * np.sum(r0 ** 2, axis=1)
+    return np.where(red_o > 1e-6, dof * v2 / np.maximum(red_o, 1e-6), 0.0)
+
+
+def _robust_scale2(u: np.ndarray, dof: np.ndarray, sel: np.ndarray) -> float:
+    """Robust ``sigma^2`` from standardised residuals: median of ``u / median(chi2(dof))``."""
+    from scipy.stats import chi2
+
+    if not np.any(sel):
+        return 1.0
+    med = np.asarray(chi2.median(dof[sel]), float)
+    return float(np.median(u[sel] / med))
+
+
+def _suspicious_control(res: np.ndarray, w: np.ndarray, dE: np.ndarray, priors: PointPriors,
+                        has_prior: np.ndarray, obs_point: np.ndarray, red_o: np.ndarray,
+                        dof: np.ndarray, active: np.ndarray, gcp_obs: np.ndarray, s2: float,
+                        alpha: float = 1e-3) -> dict[int, float]:
+    """Control points whose misfit fails a global test (they are reported, never rejected).
+
+    Per control point ``T_p = sum_o w |v_o|^2 + sum_k p_k dE_k^2`` (its image residuals and its
+    departure from the published coordinates) over ``sigma^2`` with ``sigma^2`` the larger of
+    the a posteriori variance and the robust variance of the control points themselves (so
+    image observations of control points that are all noisier than the tie points do not flag
+    every one); flagged when ``T_p`` exceeds the chi2 quantile of its redundancy at a
+    Bonferroni level ``alpha / n_control`` (stricter than the tie-point rule)."""
+    from scipy.stats import chi2
+
+    n_pts = has_prior.size
+    sel = active & gcp_obs
+    if not np.any(sel):
+        return {}
+    r0 = np.where(np.isfinite(res), res, 0.0)
+    T = np.bincount(obs_point[sel], weights=w[sel] * np.sum(r0[sel] ** 2, axis=1),
+                    minlength=n_pts)
+    T += np.sum(priors.weight * dE ** 2, axis=1)
+    R = np.bincount(obs_point[sel], weights=red_o[sel], minlength=n_pts)
+    pts = np.flatnonzero(has_prior & (R > 0.5))
+    if pts.size == 0:
+        return {}
+    Tp, Rp = T[pts], R[pts]
+    s2_c = float(np.median(Tp / chi2.median(Rp))) if pts.size >= 3 else 0.0
+    scale = max(s2, s2_c, 1e-12)
+    thr = chi2.isf(alpha / pts.size, Rp)
+    ratio = Tp / scale / thr
+    return {int(p): float(q) for p, q in zip(pts, ratio, strict=True) if q > 1.0}
 
 
 def intersect_points(
