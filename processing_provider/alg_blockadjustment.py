@@ -83,11 +83,15 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         "images/<image_id>_egsm.json when present, else recovered from the RPC.\n"
         "Attitude order: 0 = adaptive (raised per image while its residuals along the line "
         "show systematic error).\n"
-        "CCD segments: auto (the sensor model's segments), a count, or node positions in "
-        "pixels separated by commas; none = no additional parameters.\n"
-        "Pass-shared jitter: one jitter per pass on the pass time axis (images of a pass must "
-        "share the line-time axis); Automatic = on when the images of a pass share it (the "
-        "core default), with the frequencies searched by the adjustment cost.\n"
+        "CCD segments: auto (the sensor model's segments, joints detected from the residuals "
+        "for single-segment RPC-recovered cameras), a count of equal segments, node positions "
+        "in pixels separated by commas, or per-sensor counts SENSOR:count;SENSOR:count (sensor "
+        "names of images.csv, e.g. ZY3-NAD:3;ZY3-FWD:4 from the camera's CCD layout); none = "
+        "no additional parameters.\n"
+        "Pass-shared jitter: one jitter per pass on a pass time axis (vendor line times, or "
+        "derived from the recovered orbits when the images' centres lie on one trajectory); "
+        "Automatic = on when images share a pass (the core default), with the frequencies "
+        "searched by the adjustment cost.\n"
         "Control point ids: comma-separated ids of points.csv used as GCPs (empty = every "
         "point with role control); the other points of points.csv are check points.\n"
         "Use the block DEM: constrain tie-point heights to dem.tif (sigma 5 m).\n"
@@ -125,7 +129,8 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             type=QgsProcessingParameterNumber.Integer, defaultValue=0, minValue=0,
             maxValue=20))
         adv.append(QgsProcessingParameterString(
-            self.CCD_SEGMENTS, self.tr("CCD segments (auto, count, nodes px, none)"),
+            self.CCD_SEGMENTS,
+            self.tr("CCD segments (auto, count, nodes px, SENSOR:count;..., none)"),
             defaultValue="auto"))
         adv.append(QgsProcessingParameterEnum(
             self.PASS_SHARED, self.tr("Pass-shared jitter"),
@@ -180,14 +185,21 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         try:
             if ccd_txt in ("auto", "none"):
                 ccd = ccd_txt
+            elif ":" in ccd_txt:  # per sensor: "ZY3-NAD:3;ZY3-FWD:4" (sensor names of images.csv)
+                raw = self.parameterAsString(parameters, self.CCD_SEGMENTS, context)
+                ccd = {}
+                for item in raw.replace(";", ",").split(","):
+                    if item.strip():
+                        name, _, count = item.rpartition(":")
+                        ccd[name.strip()] = int(count)
             elif "," in ccd_txt:
                 ccd = [float(v) for v in ccd_txt.split(",") if v.strip()]
             else:
                 ccd = int(ccd_txt)
         except ValueError as exc:
             raise QgsProcessingException(self.tr(
-                "CCD segments must be auto, none, a count or comma-separated node positions "
-                "(px); got {!r}").format(ccd_txt)) from exc
+                "CCD segments must be auto, none, a count, comma-separated node positions (px) or "
+                "per-sensor counts SENSOR:count;SENSOR:count; got {!r}").format(ccd_txt)) from exc
         pass_shared = PASS_SHARED[self.parameterAsEnum(parameters, self.PASS_SHARED, context)]
         ctrl_txt = self.parameterAsString(parameters, self.CONTROL, context) or ""
         control = [c.strip() for c in ctrl_txt.split(",") if c.strip()] or None

@@ -64,7 +64,9 @@ run egsm:recoversensormodel -- "${inputs[@]}" OUTPUT_FOLDER="$OUT/recovery" \
 step "4/8 egsm:blockadjustment: RFM affine -> $OUT/adjust_rfm, EGSM self-calibration -> $OUT/adjust_egsm"
 run egsm:blockadjustment -- BLOCK="$OUT/block" MODEL=1 USE_DEM=true \
     OUTPUT_FOLDER="$OUT/adjust_rfm" REPORT="$OUT/adjust_rfm/report.html"
-run egsm:blockadjustment -- BLOCK="$OUT/block" MODEL=0 USE_DEM=true \
+# the ZY-3 cameras' CCD layouts (3 CCDs nadir, 4 forward/backward) as a user knows them
+run egsm:blockadjustment -- BLOCK="$OUT/block" MODELS_FOLDER="$OUT/recovery" MODEL=0 \
+    USE_DEM=true CCD_SEGMENTS="ZY3-NAD:3;ZY3-FWD:4;ZY3-BWD:4" \
     OUTPUT_FOLDER="$OUT/adjust_egsm" REPORT="$OUT/adjust_egsm/report.html"
 
 step "5/8 egsm:regeneraterpc from the adjusted EGSMs -> $OUT/regen"

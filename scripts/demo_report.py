@@ -10,8 +10,8 @@ stage outputs and the simulator's ``truth/`` folders, measures
 - the regenerated RPC / correction-grid fits, and the ortho misregistration of the rendered pair
   against the truth orthophoto (vendor RPC, refined RPC alone, refined RPC + grid),
 
-then writes the result layers the QGIS project shows (``points.gpkg``, ``tie_points.gpkg``,
-``residuals.gpkg``), ``report.html`` and ``figures.txt`` into ``<demo>/results``.
+then copies the adjustment's result layers (``points.gpkg``, ``tie_points.gpkg``,
+``residuals.gpkg``) and writes ``report.html`` and ``figures.txt`` into ``<demo>/results``.
 """
 
 from __future__ import annotations
@@ -20,16 +20,17 @@ import csv
 import glob
 import json
 import os
+import shutil
 import sys
 from collections import defaultdict
 
 import numpy as np
-from osgeo import gdal, ogr, osr
+from osgeo import gdal
 
 from egsm.core import RPCModel
 from egsm.core.adjustment.rfm_affine import RpcAffineModel
 from egsm.core.egsm import EgsmModel, evaluate_egsm
-from egsm.core.fileio import atomic_write_text, temp_path
+from egsm.core.fileio import atomic_output, atomic_write_text
 from egsm.core.ortho.measure import measure_misregistration
 from egsm.core.report import HtmlReport, new_figure
 
@@ -105,87 +106,14 @@ def truth_accuracy(block: str, models: dict[str, object]) -> dict[str, float]:
     return out
 
 
-def write_layers(adjust: str, results: str) -> None:
-    """points.gpkg (GCP/check, residual_px), tie_points.gpkg (n_views, precision),
-    residuals.gpkg (image residual vectors, drawn on the ground, scaled x200)."""
-    gdal.UseExceptions()
-    pts = read_csv(os.path.join(adjust, "points.csv"))
-    res = read_csv(os.path.join(adjust, "residuals.csv"))
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(4326)
-    srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
-    drv = ogr.GetDriverByName("GPKG")
-    by_point = {r["point_id"]: r for r in pts}
-    res_px = defaultdict(list)
-    for r in res:
-        if r["rejected"] == "0":
-            res_px[r["point_id"]].append(float(r["res_sample_px"]) ** 2 +
-                                         float(r["res_line_px"]) ** 2)
-
-    def layer(name: str, geom: int, fields: list[tuple[str, int]]):
-        path = os.path.join(results, f"{name}.gpkg")
-        tmp = str(temp_path(path))
-        ds = drv.CreateDataSource(tmp)
-        lyr = ds.CreateLayer(name, srs, geom)
-        for f, t in fields:
-            lyr.CreateField(ogr.FieldDefn(f, t))
-        return ds, lyr, tmp, path
-
-    specs = [("points", ogr.wkbPoint, [("point_id", ogr.OFTString), ("role", ogr.OFTString),
-                                        ("residual_px", ogr.OFTReal), ("error_xy_m", ogr.OFTReal),
-                                        ("error_z_m", ogr.OFTReal)]),
-             ("tie_points", ogr.wkbPoint, [("point_id", ogr.OFTString), ("n_views", ogr.OFTInteger),
-                                            ("sigma_m", ogr.OFTReal), ("residual_px", ogr.OFTReal),
-                                            ("height", ogr.OFTReal)])]
-    for name, geom, fields in specs:
-        ds, lyr, tmp, path = layer(name, geom, fields)
-        for r in pts:
-            is_tie = r["role"] == "tie"
-            if is_tie != (name == "tie_points"):
-                continue
-            f = ogr.Feature(lyr.GetLayerDefn())
-            f.SetField("point_id", r["point_id"])
-            rp = res_px.get(r["point_id"])
-            f.SetField("residual_px", float(np.sqrt(np.mean(rp))) if rp else None)
-            if is_tie:
-                f.SetField("n_views", int(r["n_rays"] or 0))
-                f.SetField("sigma_m", float(r["sigma_e_m"] or "nan"))
-                f.SetField("height", float(r["height"]))
-            else:
-                f.SetField("role", r["role"])
-                if r["d_e_m"]:
-                    f.SetField("error_xy_m", float(np.hypot(float(r["d_e_m"]), float(r["d_n_m"]))))
-                    f.SetField("error_z_m", float(r["d_u_m"]))
-            g = ogr.Geometry(ogr.wkbPoint)
-            g.AddPoint_2D(float(r["lon"]), float(r["lat"]))
-            f.SetGeometry(g)
-            lyr.CreateFeature(f)
-        del lyr, ds
-        os.replace(tmp, path)
-    # residual vectors: one line per observation, from the point, direction/length of the image
-    # residual (sample -> east, line -> south), 1 px drawn as ~200 ground pixels of 2 m
-    ds, lyr, tmp, path = layer("residuals", ogr.wkbLineString, [
-        ("point_id", ogr.OFTString), ("image_id", ogr.OFTString), ("role", ogr.OFTString),
-        ("residual_px", ogr.OFTReal), ("rejected", ogr.OFTInteger)])
-    scale_deg = 200 * 2.0 / 111_000
-    for r in res:
-        p = by_point.get(r["point_id"])
-        if p is None:
-            continue
-        ds_, dl = float(r["res_sample_px"]), float(r["res_line_px"])
-        f = ogr.Feature(lyr.GetLayerDefn())
-        for k in ("point_id", "image_id", "role"):
-            f.SetField(k, r[k])
-        f.SetField("residual_px", float(np.hypot(ds_, dl)))
-        f.SetField("rejected", int(r["rejected"]))
-        lon, lat = float(p["lon"]), float(p["lat"])
-        g = ogr.Geometry(ogr.wkbLineString)
-        g.AddPoint_2D(lon, lat)
-        g.AddPoint_2D(lon + ds_ * scale_deg / np.cos(np.radians(lat)), lat - dl * scale_deg)
-        f.SetGeometry(g)
-        lyr.CreateFeature(f)
-    del lyr, ds  # closes the GeoPackage before the rename
-    os.replace(tmp, path)
+def copy_layers(adjust: str, results: str) -> None:
+    """The adjustment's result layers (points.gpkg, tie_points.gpkg, residuals.gpkg: written by
+    ``AdjustmentResult.write``) into the results folder the QGIS project is built from."""
+    for name in ("points.gpkg", "tie_points.gpkg", "residuals.gpkg"):
+        src = os.path.join(adjust, name)
+        if os.path.exists(src):
+            with atomic_output(os.path.join(results, name)) as tmp:
+                shutil.copyfile(src, tmp)
 
 
 def residual_figure(rfm: str, egsm: str, axis: str, title: str):
@@ -355,7 +283,7 @@ def main(out: str) -> int:
                        f"{d['refined RPC'][2]:.2f}, vendor RPC {d['vendor RPC'][2]:.2f}")
     rep.paragraph("Stage reports: recovery/report.html, adjust_rfm/report.html, "
                   "adjust_egsm/report.html.", note=True)
-    write_layers(os.path.join(out, "adjust_egsm"), results)
+    copy_layers(os.path.join(out, "adjust_egsm"), results)
     rep.write(os.path.join(results, "report.html"))
     atomic_write_text(os.path.join(results, "figures.txt"),
                       "".join(f"demo: {f}\n" for f in figures))

@@ -546,6 +546,9 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     ids = list(models)
     messages: list[str] = []
     # -- pass-shared jitter: which passes, which frequencies ------------------------------------
+    if pass_shared in (True, "auto"):
+        models, msgs = jt.assign_pass_times(models)
+        messages.extend(msgs)
     groups = jt.pass_groups(models)
     if pass_shared is True and not groups:
         raise InputError("pass_shared=True needs images of one pass sharing a line-time axis "

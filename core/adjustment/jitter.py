@@ -28,6 +28,69 @@ import numpy as np
 F_MIN, F_MAX, MAX_TERMS = 0.05, 5.0, 3
 
 
+#: WGS84 gravitational parameter (m^3/s^2): the Kepler rate of the common pass time axis.
+GM = 3.986004418e14
+
+
+def assign_pass_times(
+    models: dict[str, Any], *, max_plane_m: float = 2000.0, max_gap_m: float = 2.0e6
+) -> tuple[dict[str, Any], list[str]]:
+    """A common line-time axis for EGSMs recovered from RPCs alone (no vendor times).
+
+    An RPC holds no time, but the EGSM holds each image's orbit. Images whose projection
+    centres lie on one trajectory (within ``max_plane_m`` of the first image's orbital plane,
+    moving the same way, within ``max_gap_m`` along track) are one pass: each gets
+    ``t(l) = t0 + l dt`` = (orbit angle of ``Xs(l)`` from the pass reference, seen from the
+    Earth centre) / (Kepler mean motion at the reference radius), seconds, and a shared
+    ``pass_id``. Relative timing is what the pass-shared jitter needs (the issue: ~10 ms); the
+    along-track accuracy of recovered orbits (metres) gives ~1 ms; the absolute scale is the
+    Kepler rate (the Earth-fixed angular rate differs by a few per cent, so searched
+    frequencies are within that of the platform's in Hz). Models with a time axis (vendor
+    metadata) are left as they are. Returns the models and messages.
+    """
+    from ..egsm.model import EgsmModel
+
+    untimed = [i for i, m in models.items() if isinstance(m, EgsmModel) and not m.has_time]
+    if len(untimed) < 2:
+        return models, []
+    out = dict(models)
+    groups: list[list[str]] = []
+    refs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    for iid in untimed:
+        m = models[iid]
+        lc = np.array([m.line_center])
+        p, v = m.position(lc)[0], m.velocity(lc)[0]
+        for g, (p0, n0, v0) in zip(groups, refs, strict=True):
+            along = float(np.dot(p - p0, v0 / np.linalg.norm(v0)))
+            if (abs(float(np.dot(p - p0, n0))) < max_plane_m and float(np.dot(v, v0)) > 0
+                    and abs(along) < max_gap_m):
+                g.append(iid)
+                break
+        else:
+            n = np.cross(p, v)
+            groups.append([iid])
+            refs.append((p, n / np.linalg.norm(n), v))
+    messages = []
+    for k, (g, (p0, n0, _v0)) in enumerate(zip(groups, refs, strict=True)):
+        if len(g) < 2:
+            continue
+        r0 = float(np.linalg.norm(p0))
+        rate = math.sqrt(GM / r0 ** 3)  # rad/s
+        pid = f"pass{k + 1}"
+        for iid in g:
+            m = models[iid]
+            lines = np.array([0.0, float(m.height)])
+            pts = m.position(lines)
+            ang = np.arctan2(np.cross(p0, pts) @ n0, pts @ p0)
+            t0 = float(ang[0] / rate)
+            dt = float((ang[1] - ang[0]) / rate / m.height)
+            out[iid] = m.with_corrections(t0=t0, dt=dt, pass_id=m.pass_id or pid)
+        messages.append(
+            f"common time axis from the recovered orbits for pass {pid}: {', '.join(g)} "
+            f"(line periods {', '.join(f'{out[i].dt * 1e3:.4f}' for i in g)} ms)")
+    return out, messages
+
+
 def pass_groups(models: dict[str, Any]) -> dict[str, list[str]]:
     """pass id -> image ids for passes with >= 2 images that all have a line time."""
     out: dict[str, list[str]] = {}
