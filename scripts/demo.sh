@@ -103,7 +103,9 @@ PYEOF
 else
     step "6/8 egsm:extracttiepoints not available: the pair uses the simulator's tie points"
 fi
-run egsm:blockadjustment -- BLOCK="$PAIR_BLOCK" MODEL=0 USE_DEM=true \
+# two agile views: the frequency search cannot identify a pass-shared term (its best peak wins by
+# < 0.1% of the cost, it warns), so the pair takes the paper's per-image model
+run egsm:blockadjustment -- BLOCK="$PAIR_BLOCK" MODEL=0 USE_DEM=true PASS_SHARED=2 \
     OUTPUT_FOLDER="$OUT/pair_adjust" REPORT="$OUT/pair_adjust/report.html"
 inputs=(); for p in "$OUT"/pair_adjust/*_egsm.json; do inputs+=("INPUT=$p"); done
 run egsm:regeneraterpc -- "${inputs[@]}" OUTPUT_FOLDER="$OUT/pair_regen"
