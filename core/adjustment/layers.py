@@ -97,12 +97,6 @@ def _create(path: str, name: str, geom: int, fields: list[tuple[str, int]]) -> t
     return ds, lyr, tmp
 
 
-def _close(ds: Any, tmp: str, path: str) -> None:
-    ds.CommitTransaction()
-    ds = None  # noqa: F841 (closes the GeoPackage before the rename)
-    os.replace(tmp, path)
-
-
 def _set(feat: Any, name: str, v: Any) -> None:
     if isinstance(v, float) and not np.isfinite(v):
         return  # NULL
@@ -155,8 +149,9 @@ def write_result_layers(res: Any, out_dir: str, *, scale: float = VECTOR_SCALE
                 g.AddPoint_2D(float(p.lon[k]), float(p.lat[k]))
                 f.SetGeometry(g)
                 lyr.CreateFeature(f)
-            lyr = None
-            _close(ds, tmp, path)
+            ds.CommitTransaction()
+            lyr = defn = ds = None  # close the GeoPackage first: SQLite refuses a moved database
+            os.replace(tmp, path)
         except BaseException:
             ds = None
             if os.path.exists(tmp):
@@ -195,8 +190,9 @@ def write_result_layers(res: Any, out_dir: str, *, scale: float = VECTOR_SCALE
             g.AddPoint_2D(lon + float(dlon[o]), lat + float(dlat[o]))
             f.SetGeometry(g)
             lyr.CreateFeature(f)
-        lyr = None
-        _close(ds, tmp, path)
+        ds.CommitTransaction()
+        lyr = defn = ds = None  # close the GeoPackage first: SQLite refuses a moved database
+        os.replace(tmp, path)
     except BaseException:
         ds = None
         if os.path.exists(tmp):
