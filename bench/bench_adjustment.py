@@ -164,17 +164,9 @@ def _lsq_same_problem(sim: Any, max_nfev: int) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------------------
 # 3. cheap synthetic blocks for the growth curve
 # ------------------------------------------------------------------------------------------------
-def _truth_rms(sim: Any, models: dict[str, Any]) -> float:
-    """RMS (px) of model(true ground) - noise-free true image coordinates, all images."""
-    ob, pt = sim.observations, sim.points
-    pi = pt.index()
-    r = np.array([pi[p] for p in ob.point_id])
-    d2 = []
-    for iid in sim.image_ids:
-        m = ob.image_id == iid
-        s, l_ = models[iid].project(pt.lon[r[m]], pt.lat[r[m]], pt.height[r[m]])
-        d2.append((s - ob.sample_true[m]) ** 2 + (l_ - ob.line_true[m]) ** 2)
-    return float(np.sqrt(np.nanmean(np.concatenate(d2))))
+def _truth_rms(sim, models):
+    """RMS (px) of model(true ground) - noise-free true image coordinates (the simulator's)."""
+    return sim.truth_rms(models)
 
 
 def _cheap_block(n_images: int, ties_per_nadir: int = 300, seed: int = 3) -> Block:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -210,6 +211,23 @@ class SimulatedBlock:
     def n_observations(self) -> int:
         """Number of rows of ``observations.csv``."""
         return len(self.observations)
+
+    def truth_rms(self, models: Mapping[str, Any]) -> float:
+        """RMS (px, 2-D) over every observation of the images in ``models`` of
+        ``model.project(true ground point) - noise-free true image coordinate``: how close
+        (adjusted) sensor models are to the true sensors. ``models``: image id -> any model
+        with ``project(lon, lat, h)``; images not in it are skipped."""
+        ob, pt = self.observations, self.points
+        index = pt.index()
+        rows = np.array([index[p] for p in ob.point_id])
+        d2 = []
+        for iid in self.image_ids:
+            if iid not in models:
+                continue
+            m = ob.image_id == iid
+            s, l_ = models[iid].project(pt.lon[rows[m]], pt.lat[rows[m]], pt.height[rows[m]])
+            d2.append((s - ob.sample_true[m]) ** 2 + (l_ - ob.line_true[m]) ** 2)
+        return float(np.sqrt(np.nanmean(np.concatenate(d2)))) if d2 else float("nan")
 
     def summary(self) -> dict[str, Any]:
         """Counts and fit statistics (JSON-able)."""

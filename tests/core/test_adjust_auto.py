@@ -19,16 +19,8 @@ def sim():
 
 
 def truth_rms(sim, models):
-    """RMS (px) over all images of model(true ground) - noise-free true image coordinates."""
-    ob, pt = sim.observations, sim.points
-    pi = pt.index()
-    r = np.array([pi[p] for p in ob.point_id])
-    d2 = []
-    for iid in sim.image_ids:
-        m = ob.image_id == iid
-        s, l_ = models[iid].project(pt.lon[r[m]], pt.lat[r[m]], pt.height[r[m]])
-        d2.append((s - ob.sample_true[m]) ** 2 + (l_ - ob.line_true[m]) ** 2)
-    return float(np.sqrt(np.mean(np.concatenate(d2))))
+    """RMS (px) of model(true ground) - noise-free true image coordinates (the simulator's)."""
+    return sim.truth_rms(models)
 
 
 def test_pass_shared_given_frequencies_close_to_truth(sim):

@@ -36,17 +36,9 @@ def demo():
     return sim, blk, exact
 
 
-def truth_rms(sim, models) -> float:
-    """RMS (px) over all images of model(true ground) - noise-free true image coordinates."""
-    ob, pt = sim.observations, sim.points
-    pi = pt.index()
-    r = np.array([pi[p] for p in ob.point_id])
-    d2 = []
-    for iid in sim.image_ids:
-        m = ob.image_id == iid
-        s, l_ = models[iid].project(pt.lon[r[m]], pt.lat[r[m]], pt.height[r[m]])
-        d2.append((s - ob.sample_true[m]) ** 2 + (l_ - ob.line_true[m]) ** 2)
-    return float(np.sqrt(np.mean(np.concatenate(d2))))
+def truth_rms(sim, models):
+    """RMS (px) of model(true ground) - noise-free true image coordinates (the simulator's)."""
+    return sim.truth_rms(models)
 
 
 def test_egsm_beats_rfm_affine(demo):

@@ -315,3 +315,13 @@ def test_bad_arguments_and_cancel():
 
     with pytest.raises(Cancelled):
         simulate_block("zy3", None, n_tie=100, feedback=Stop())
+
+
+def test_truth_rms_measures_model_error():
+    """truth_rms: 0 for the true models (noise-free coordinates are theirs), px-level for the
+    vendor RPCs (fitted to the biased, jitter-free nominal models)."""
+    b = simulate_block("zy3", None, seed=7, n_tie=30, n_gcp=2, n_check=2)
+    true = {i: b.true_model(i) for i in b.image_ids}
+    assert b.truth_rms(true) < 1e-6
+    assert b.truth_rms({i: b.vendor_rpc(i) for i in b.image_ids}) > 1.0
+    assert b.truth_rms({}) != b.truth_rms({})  # NaN when no image is given
