@@ -14,10 +14,13 @@ from qgis.core import (
     QgsProcessingParameterBoolean,
     QgsProcessingParameterDefinition,
     QgsProcessingParameterEnum,
+    QgsProcessingParameterField,
     QgsProcessingParameterFile,
     QgsProcessingParameterFolderDestination,
     QgsProcessingParameterNumber,
     QgsProcessingParameterString,
+    QgsProcessingParameterVectorLayer,
+    QgsProviderRegistry,
 )
 
 from .base import EgsmAlgorithm
@@ -35,6 +38,14 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
 
     BLOCK = "BLOCK"
     MODELS_FOLDER = "MODELS_FOLDER"
+    GCP_LAYER = "GCP_LAYER"
+    GCP_ID_FIELD = "GCP_ID_FIELD"
+    GCP_HEIGHT_FIELD = "GCP_HEIGHT_FIELD"
+    GCP_ROLE_FIELD = "GCP_ROLE_FIELD"
+    GCP_SIGMA_XY = "GCP_SIGMA_XY"
+    GCP_SIGMA_H = "GCP_SIGMA_H"
+    POINTS_FILE = "POINTS_FILE"
+    POINTS_IMAGE = "POINTS_IMAGE"
     MODEL = "MODEL"
     AFFINE = "AFFINE"
     ATTITUDE_ORDER = "ATTITUDE_ORDER"
@@ -116,6 +127,35 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             self.MODELS_FOLDER, self.tr("Base EGSMs: folder of <image_id>_egsm.json (e.g. the "
                                         "output of egsm:recoversensormodel; empty = recover)"),
             behavior=QgsProcessingParameterFile.Folder, optional=True))
+        self.addParameter(QgsProcessingParameterVectorLayer(
+            self.GCP_LAYER, self.tr("Control/check points layer (any OGR point layer; "
+                                    "replaces points.csv rows of the same id)"),
+            [QgsProcessing.TypeVectorPoint], optional=True))
+        self.addParameter(QgsProcessingParameterField(
+            self.GCP_ID_FIELD, self.tr("Point id field (matches observations.csv)"),
+            parentLayerParameterName=self.GCP_LAYER, optional=True))
+        self.addParameter(QgsProcessingParameterField(
+            self.GCP_HEIGHT_FIELD, self.tr("Ellipsoidal height field (m)"),
+            parentLayerParameterName=self.GCP_LAYER, type=QgsProcessingParameterField.Numeric,
+            optional=True))
+        self.addParameter(QgsProcessingParameterField(
+            self.GCP_ROLE_FIELD, self.tr("Role field (control | check; empty = all control)"),
+            parentLayerParameterName=self.GCP_LAYER, optional=True))
+        for key, label in ((self.GCP_SIGMA_XY, "A priori sigma of the layer/.points GCPs, "
+                                                "planimetric (m; 0 = default 2 m)"),
+                           (self.GCP_SIGMA_H, "A priori sigma of the layer/.points GCPs, "
+                                               "height (m; 0 = default 1 m)")):
+            p = QgsProcessingParameterNumber(key, self.tr(label),
+                                             type=QgsProcessingParameterNumber.Double,
+                                             defaultValue=0.0, minValue=0.0)
+            p.setFlags(p.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
+            self.addParameter(p)
+        self.addParameter(QgsProcessingParameterFile(
+            self.POINTS_FILE, self.tr("QGIS georeferencer .points file (GCPs of one image; "
+                                      "heights from the block DEM)"),
+            extension="points", optional=True))
+        self.addParameter(QgsProcessingParameterString(
+            self.POINTS_IMAGE, self.tr("Image id of the .points file"), optional=True))
         self.addParameter(QgsProcessingParameterEnum(
             self.MODEL, self.tr("Model"), options=[self.tr(t) for t in _MODEL_TITLES],
             defaultValue=0))
@@ -177,6 +217,7 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             raise QgsProcessingException(self.tr(
                 "MODELS_FOLDER {} is not a folder.").format(models_dir))
         block = self.run_core(read_block, folder, models_dir=models_dir)
+        block = self._extra_points(block, parameters, context, feedback)
         model = MODELS[self.parameterAsEnum(parameters, self.MODEL, context)]
         affine = AFFINE[self.parameterAsEnum(parameters, self.AFFINE, context)]
         order = self.parameterAsInt(parameters, self.ATTITUDE_ORDER, context)
@@ -255,3 +296,46 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
                 context.layerToLoadOnCompletionDetails(uri).setPostProcessor(
                     StylePostProcessor.create(style, title))
         return {}
+
+    def _extra_points(self, block, parameters, context, feedback):
+        """Merge GCP_LAYER / POINTS_FILE control points into the block (clear messages)."""
+        from ..core.adjustment.block import read_point_layer, read_qgis_points
+
+        sig = {k: (self.parameterAsDouble(parameters, p, context) or float("nan"))
+               for k, p in (("sigma_xy", self.GCP_SIGMA_XY), ("sigma_h", self.GCP_SIGMA_H))}
+
+        layer = (self.parameterAsVectorLayer(parameters, self.GCP_LAYER, context)
+                 if parameters.get(self.GCP_LAYER) else None)
+        if layer is not None:
+            idf = self.parameterAsString(parameters, self.GCP_ID_FIELD, context) or "point_id"
+            hf = self.parameterAsString(parameters, self.GCP_HEIGHT_FIELD, context) or "height"
+            rf = self.parameterAsString(parameters, self.GCP_ROLE_FIELD, context) or None
+            uri = QgsProviderRegistry.instance().decodeUri(layer.providerType(), layer.source())
+            path = uri.get("path") or layer.source().split("|", 1)[0]
+            pts = self.run_core(read_point_layer, path, layer=uri.get("layerName") or None,
+                                point_field=idf, image_field=None, sample_field=None,
+                                line_field=None, height_field=hf, role_field=rf)
+            if not rf:
+                pts.pop("role", None)
+            block = self.run_core(block.with_points, pts, **sig)
+            feedback.pushInfo(self.tr("{} points from {} (GCP_LAYER)").format(
+                len(pts["point_id"]), layer.name()))
+        pfile = self.parameterAsFile(parameters, self.POINTS_FILE, context)
+        if pfile:
+            image_id = self.parameterAsString(parameters, self.POINTS_IMAGE, context)
+            if not image_id:
+                raise QgsProcessingException(self.tr(
+                    "POINTS_FILE needs POINTS_IMAGE: the image id (images.csv) its GCPs were "
+                    "measured on."))
+            if block.dem is None:
+                raise QgsProcessingException(self.tr(
+                    "A .points file has no heights: put the block DEM (dem.tif) in the block "
+                    "folder."))
+            from ..core.dem import DemHeightSource
+
+            dem = block.dem if hasattr(block.dem, "heights") else DemHeightSource(block.dem)
+            gcps = self.run_core(read_qgis_points, pfile, image_id, height=dem)
+            block = self.run_core(block.with_points, gcps, gcps, **sig)
+            feedback.pushInfo(self.tr("{} GCPs of {} from {} (POINTS_FILE)").format(
+                len(gcps["point_id"]), image_id, pfile))
+        return block

@@ -172,6 +172,67 @@ class Block:
                        obs_sigma=self.obs_sigma[mask], drops=dict(self.drops),
                        messages=list(self.messages))
 
+    def with_points(
+        self,
+        points: dict[str, Any] | None = None,
+        observations: dict[str, Any] | None = None,
+        *,
+        role: str = "control",
+        sigma_xy: float = float("nan"),
+        sigma_h: float = float("nan"),
+    ) -> Block:
+        """A copy with extra control/check points and image observations merged in.
+
+        ``points``: arrays ``point_id``, ``lon``, ``lat``, ``height`` [, ``role``] (as
+        :func:`read_point_layer` / :func:`read_qgis_points` return them); a point id already in
+        the block is replaced. ``observations``: ``point_id``, ``image_id``, ``sample``,
+        ``line`` [, ``sigma``]; appended (an identical point/image pair replaces the old row).
+        ``role``: role of points without one; sigmas (m) for the new points (NaN = the
+        adjustment default).
+        """
+        import dataclasses
+
+        blk = dataclasses.replace(self)
+        if points:
+            pid = np.asarray(points["point_id"]).astype(str)
+            keep = ~np.isin(self.pt_id, pid)
+            new_role = (np.asarray(points["role"]).astype(str) if "role" in points
+                        else np.full(pid.size, role))
+            bad = sorted(set(new_role) - {"control", "check"})
+            if bad:
+                raise InputError(f"point roles must be control or check; got {bad}.")
+            blk.pt_id = np.concatenate([self.pt_id[keep], pid])
+            blk.pt_lon = np.concatenate([self.pt_lon[keep], np.asarray(points["lon"], float)])
+            blk.pt_lat = np.concatenate([self.pt_lat[keep], np.asarray(points["lat"], float)])
+            blk.pt_h = np.concatenate([self.pt_h[keep], np.asarray(points["height"], float)])
+            blk.pt_role = np.concatenate([self.pt_role[keep], new_role])
+            blk.pt_sigma_xy = np.concatenate([self.pt_sigma_xy[keep], np.full(pid.size,
+                                                                              sigma_xy)])
+            blk.pt_sigma_h = np.concatenate([self.pt_sigma_h[keep], np.full(pid.size, sigma_h)])
+            if not np.all(np.isfinite(blk.pt_h)):
+                raise InputError("new control points need heights (a height field, or a DEM "
+                                 "for georeferencer .points files).")
+        if observations:
+            op = np.asarray(observations["point_id"]).astype(str)
+            oi = np.asarray(observations["image_id"]).astype(str)
+            unknown = sorted(set(oi) - set(self.image_ids))
+            if unknown:
+                raise InputError(f"observations of unknown images {unknown[:5]}; the block's "
+                                 f"images are {self.image_ids}.")
+            old = {(a, b) for a, b in zip(op, oi, strict=True)}
+            keep = np.array([(a, b) not in old for a, b in zip(self.obs_point, self.obs_image,
+                                                                 strict=True)], bool)
+            sig = np.asarray(observations.get("sigma", np.full(op.size, np.nan)), float)
+            blk.obs_point = np.concatenate([self.obs_point[keep], op])
+            blk.obs_image = np.concatenate([self.obs_image[keep], oi])
+            blk.obs_sample = np.concatenate([self.obs_sample[keep],
+                                             np.asarray(observations["sample"], float)])
+            blk.obs_line = np.concatenate([self.obs_line[keep],
+                                           np.asarray(observations["line"], float)])
+            blk.obs_sigma = np.concatenate([self.obs_sigma[keep], sig])
+        blk.__post_init__()
+        return blk
+
     def validated(self) -> Block:
         """A copy without the observations that cannot be used (counts in ``drops``)."""
         keep = np.ones(self.n_observations, bool)
