@@ -76,3 +76,39 @@ def atomic_output(path: str | os.PathLike) -> Iterator[str]:
             with contextlib.suppress(OSError):
                 os.remove(f)
         raise
+
+
+@contextlib.contextmanager
+def atomic_gpkg_layer(
+    path: str | os.PathLike, name: str, geom_type: int, fields: list[tuple[str, int]]
+) -> Iterator[Any]:
+    """``with atomic_gpkg_layer(path, name, ogr.wkbPoint, [(field, ogr.OFTReal), ...]) as lyr:``
+    one EPSG:4326 (lon, lat axis order) GeoPackage layer written atomically: ``lyr`` is the OGR
+    layer inside a transaction; on success the transaction is committed and the GeoPackage
+    closed *before* :func:`atomic_output` renames it (SQLite refuses to finish a moved
+    database), on any exception nothing is left behind."""
+    from osgeo import ogr, osr
+
+    with atomic_output(path) as tmp:
+        drv = ogr.GetDriverByName("GPKG")
+        if drv is None:
+            raise InputError(f"GDAL has no GPKG driver; cannot write {os.fspath(path)}.")
+        ds = drv.CreateDataSource(tmp)
+        if ds is None:
+            raise InputError(f"cannot create {os.fspath(path)}: check that the folder is "
+                             "writable.")
+        lyr = None
+        try:
+            srs = osr.SpatialReference()
+            srs.ImportFromEPSG(4326)
+            srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+            lyr = ds.CreateLayer(name, srs, geom_type)
+            if lyr is None:
+                raise InputError(f"cannot create the layer {name} in {os.fspath(path)}.")
+            for field_name, field_type in fields:
+                lyr.CreateField(ogr.FieldDefn(field_name, field_type))
+            lyr.StartTransaction()
+            yield lyr
+            lyr.CommitTransaction()
+        finally:
+            lyr = ds = None  # noqa: F841 - closes the GeoPackage before the rename

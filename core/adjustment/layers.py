@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..fileio import temp_path
+from ..fileio import atomic_gpkg_layer
 
 #: Exaggeration of the residual vectors (ground pixels per image pixel of residual).
 VECTOR_SCALE = 200.0
@@ -80,23 +80,6 @@ def _ground_vectors(res: Any, k: np.ndarray, scale: float) -> tuple[np.ndarray, 
     return dlon, dlat
 
 
-def _create(path: str, name: str, geom: int, fields: list[tuple[str, int]]) -> tuple[Any, ...]:
-    from osgeo import ogr, osr
-
-    tmp = str(temp_path(path))
-    ds = ogr.GetDriverByName("GPKG").CreateDataSource(tmp)
-    if ds is None:
-        raise OSError(f"cannot create {path}")
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(4326)
-    srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
-    lyr = ds.CreateLayer(name, srs, geom)
-    for f, t in fields:
-        lyr.CreateField(ogr.FieldDefn(f, t))
-    ds.StartTransaction()
-    return ds, lyr, tmp
-
-
 def _set(feat: Any, name: str, v: Any) -> None:
     if isinstance(v, float) and not np.isfinite(v):
         return  # NULL
@@ -128,8 +111,7 @@ def write_result_layers(res: Any, out_dir: str, *, scale: float = VECTOR_SCALE
     sig_h = np.sqrt(0.5 * (p.sigma_e ** 2 + p.sigma_n ** 2))
     for name, want, fields in specs:
         path = os.path.join(out_dir, f"{name}.gpkg")
-        ds, lyr, tmp = _create(path, name, ogr.wkbPoint, fields)
-        try:
+        with atomic_gpkg_layer(path, name, ogr.wkbPoint, fields) as lyr:
             defn = lyr.GetLayerDefn()
             for k in np.flatnonzero([want(str(v)) for v in p.role]):
                 if not (np.isfinite(p.lon[k]) and np.isfinite(p.lat[k])):
@@ -149,14 +131,6 @@ def write_result_layers(res: Any, out_dir: str, *, scale: float = VECTOR_SCALE
                 g.AddPoint_2D(float(p.lon[k]), float(p.lat[k]))
                 f.SetGeometry(g)
                 lyr.CreateFeature(f)
-            ds.CommitTransaction()
-            lyr = defn = ds = None  # close the GeoPackage first: SQLite refuses a moved database
-            os.replace(tmp, path)
-        except BaseException:
-            ds = None
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
         files[f"{name}_gpkg"] = path
     # -- residual vectors --------------------------------------------------------------------
     r = res.residuals
@@ -165,11 +139,10 @@ def write_result_layers(res: Any, out_dir: str, *, scale: float = VECTOR_SCALE
     dlon, dlat = _ground_vectors(res, k, scale)
     mag = np.hypot(r.sample_res, r.line_res)
     path = os.path.join(out_dir, "residuals.gpkg")
-    ds, lyr, tmp = _create(path, "residuals", ogr.wkbLineString, [
+    with atomic_gpkg_layer(path, "residuals", ogr.wkbLineString, [
         ("point_id", ogr.OFTString), ("image_id", ogr.OFTString), ("role", ogr.OFTString),
         ("residual_px", ogr.OFTReal), ("rejected", ogr.OFTInteger), ("dx_px", ogr.OFTReal),
-        ("dy_px", ogr.OFTReal), ("scale", ogr.OFTReal)])
-    try:
+        ("dy_px", ogr.OFTReal), ("scale", ogr.OFTReal)]) as lyr:
         defn = lyr.GetLayerDefn()
         for o in np.flatnonzero((k >= 0) & np.isfinite(mag)):
             j = k[o]
@@ -190,13 +163,5 @@ def write_result_layers(res: Any, out_dir: str, *, scale: float = VECTOR_SCALE
             g.AddPoint_2D(lon + float(dlon[o]), lat + float(dlat[o]))
             f.SetGeometry(g)
             lyr.CreateFeature(f)
-        ds.CommitTransaction()
-        lyr = defn = ds = None  # close the GeoPackage first: SQLite refuses a moved database
-        os.replace(tmp, path)
-    except BaseException:
-        ds = None
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     files["residuals_gpkg"] = path
     return files

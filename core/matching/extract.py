@@ -45,13 +45,13 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from osgeo import ogr, osr
+from osgeo import ogr
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ..errors import InputError
 from ..feedback import Feedback, ensure_feedback
-from ..fileio import atomic_write_text, jsonable, temp_path
+from ..fileio import atomic_gpkg_layer, atomic_write_text, jsonable
 from .correlate import match_points, spline_coefficients
 from .features import InterestPoints, build_pyramid, interest_points
 from .images import ImageEntry, load_images, read_pixels
@@ -890,24 +890,9 @@ GPKG_FIELDS = (
 
 def write_tie_layer(tracks: TieTracks, path: str) -> None:
     """The tie points as a GeoPackage point layer (EPSG:4326), written atomically."""
-    tmp = str(temp_path(path))
-    drv = ogr.GetDriverByName("GPKG")
-    if drv is None:
-        raise InputError("GDAL has no GPKG driver; cannot write the tie-point layer.")
-    ds = drv.CreateDataSource(tmp)
-    if ds is None:
-        raise InputError(f"cannot create {path}: check that the folder is writable.")
-    try:
-        srs = osr.SpatialReference()
-        srs.ImportFromEPSG(4326)
-        srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
-        layer = ds.CreateLayer(TIE_LAYER, srs, ogr.wkbPoint)
-        if layer is None:
-            raise InputError(f"cannot create the layer {TIE_LAYER} in {path}.")
-        for name, ftype, _ in GPKG_FIELDS:
-            layer.CreateField(ogr.FieldDefn(name, ftype))
+    fields = [(name, ftype) for name, ftype, _ in GPKG_FIELDS]
+    with atomic_gpkg_layer(path, TIE_LAYER, ogr.wkbPoint, fields) as layer:
         defn = layer.GetLayerDefn()
-        layer.StartTransaction()
         cols = [getattr(tracks, attr) for _, _, attr in GPKG_FIELDS]
         for k in range(len(tracks)):
             feat = ogr.Feature(defn)
@@ -925,12 +910,4 @@ def write_tie_layer(tracks: TieTracks, path: str) -> None:
             feat.SetGeometry(geom)
             if layer.CreateFeature(feat) != 0:
                 raise InputError(f"cannot write tie point {tracks.point_id[k]} to {path}.")
-        layer.CommitTransaction()
-        ds = None
-        os.replace(tmp, path)
-    except BaseException:
-        ds = None
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
 

@@ -30,3 +30,29 @@ def test_atomic_write_errors_name_the_file_and_clean_up(tmp_path):
     with pytest.raises(UnicodeEncodeError):
         atomic_write_text(target, "h\u00e9ight\n", encoding="ascii")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_gpkg_layer_writes_or_leaves_nothing(tmp_path):
+    from osgeo import ogr
+
+    from egsm.core.fileio import atomic_gpkg_layer
+
+    path = tmp_path / "pts.gpkg"
+    with atomic_gpkg_layer(path, "pts", ogr.wkbPoint, [("v", ogr.OFTReal)]) as lyr:
+        for k in range(3):
+            f = ogr.Feature(lyr.GetLayerDefn())
+            f.SetField("v", float(k))
+            g = ogr.Geometry(ogr.wkbPoint)
+            g.AddPoint_2D(10.0 + k, 45.0)
+            f.SetGeometry(g)
+            lyr.CreateFeature(f)
+    ds = ogr.Open(str(path))
+    layer = ds.GetLayer("pts")
+    assert layer.GetFeatureCount() == 3
+    assert layer.GetExtent() == (10.0, 12.0, 45.0, 45.0)  # lon/lat axis order
+    del layer, ds
+    bad = tmp_path / "bad.gpkg"
+    with pytest.raises(RuntimeError, match="boom"):
+        with atomic_gpkg_layer(bad, "pts", ogr.wkbPoint, []):
+            raise RuntimeError("boom")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pts.gpkg"]
