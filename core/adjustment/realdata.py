@@ -32,7 +32,6 @@ Evaluation (no ground truth needed):
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -45,7 +44,7 @@ from ..conventions import RPC_PIXEL_SHIFT
 from ..errors import InputError
 from ..feedback import Feedback, ensure_feedback
 from ..geodesy import ecef_to_geodetic, enu_frame, geodetic_to_ecef
-from .block import Block, BlockImage
+from .block import Block, BlockImage, _floats, _read_csv
 
 __all__ = [
     "ErrorStats", "HeldOutErrors", "HeldOutResult", "SatnerfReference", "error_stats",
@@ -297,35 +296,15 @@ def read_pairwise_matches(
     from ..rpc.model import RPCModel
 
     path, rpc_dir = os.fspath(path), os.fspath(rpc_dir)
-    try:
-        with open(path, encoding="utf-8-sig", newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read the match table ({exc}).") from exc
-    if not rows:
-        raise InputError(f"{path}: empty match table; expected a header "
-                         f"{','.join(MATCH_COLUMNS)}.")
-    header = [h.strip().lower() for h in rows[0]]
-    missing = [c for c in MATCH_COLUMNS if c not in header]
-    if missing:
-        raise InputError(f"{path}: missing column(s) {missing} (header {header}); a match "
-                         f"table needs {','.join(MATCH_COLUMNS)}.")
-    col = {c: header.index(c) for c in MATCH_COLUMNS}
-    body = rows[1:]
-    short = [k + 2 for k, r in enumerate(body) if len(r) < len(header)]
-    if short:
-        raise InputError(f"{path}: line(s) {short[:5]} have fewer than {len(header)} fields.")
-    if not body:
+    cols = _read_csv(path, MATCH_COLUMNS, "match table")
+    if not cols["img_i"]:
         raise InputError(f"{path}: the match table has a header but no match.")
-    im_i = np.array([_image_stem(r[col["img_i"]]) for r in body], dtype=object)
-    im_j = np.array([_image_stem(r[col["img_j"]]) for r in body], dtype=object)
-    try:
-        xy = np.array([[float(r[col[c]]) for c in ("x_i", "y_i", "x_j", "y_j")] for r in body])
-    except ValueError as exc:
-        raise InputError(f"{path}: a coordinate is not a number ({exc}).") from None
+    im_i = np.array([_image_stem(v) for v in cols["img_i"]], dtype=object)
+    im_j = np.array([_image_stem(v) for v in cols["img_j"]], dtype=object)
+    xy = np.stack([_floats(cols[c], path, c) for c in ("x_i", "y_i", "x_j", "y_j")], axis=1)
     if not np.all(np.isfinite(xy)):
         raise InputError(f"{path}: {int((~np.isfinite(xy)).any(axis=1).sum())} match(es) with "
-                         "non-finite coordinates.")
+                         "missing or non-finite coordinates.")
     names = sorted(set(im_i.tolist()) | set(im_j.tolist()))
     images = []
     for iid in names:
