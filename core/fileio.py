@@ -10,7 +10,7 @@ import contextlib
 import math
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,32 +62,38 @@ def jsonable(v: Any) -> Any:
 
 
 @contextlib.contextmanager
-def atomic_output(path: str | os.PathLike) -> Iterator[str]:
+def atomic_output(path: str | os.PathLike, *, sidecars: Sequence[str] = ()) -> Iterator[str]:
     """``with atomic_output(path) as tmp:`` write the file (any writer: GDAL, OGR, text) to
-    ``tmp``; on success it replaces ``path``, on any exception ``tmp`` and its GDAL side files
-    (``.aux.xml``) are removed and the exception propagates (``path`` is never half-written)."""
+    ``tmp``; on success it replaces ``path``, on any exception ``tmp`` and its side files
+    (GDAL's ``.aux.xml`` and ``sidecars``) are removed and the exception propagates (``path`` is
+    never half-written).
+
+    ``sidecars``: suffixes of side files the writer may put beside ``tmp`` (e.g. ``(".aux.xml",)``
+    for GDAL's PAM metadata) that belong to the output: each one that exists is renamed beside
+    ``path`` (``path + suffix``) after the main file. Close every dataset before the block ends.
+    """
     final = os.fspath(path)
     tmp = str(temp_path(final))
     try:
         yield tmp
         os.replace(tmp, final)
+        for suffix in sidecars:
+            if os.path.exists(tmp + suffix):
+                os.replace(tmp + suffix, final + suffix)
     except BaseException:
-        for f in (tmp, tmp + ".aux.xml"):
+        for f in dict.fromkeys([tmp, tmp + ".aux.xml"] + [tmp + x for x in sidecars]):
             with contextlib.suppress(OSError):
                 os.remove(f)
         raise
 
 
 @contextlib.contextmanager
-def atomic_gpkg_layer(
-    path: str | os.PathLike, name: str, geom_type: int, fields: list[tuple[str, int]]
-) -> Iterator[Any]:
-    """``with atomic_gpkg_layer(path, name, ogr.wkbPoint, [(field, ogr.OFTReal), ...]) as lyr:``
-    one EPSG:4326 (lon, lat axis order) GeoPackage layer written atomically: ``lyr`` is the OGR
-    layer inside a transaction; on success the transaction is committed and the GeoPackage
-    closed *before* :func:`atomic_output` renames it (SQLite refuses to finish a moved
-    database), on any exception nothing is left behind."""
-    from osgeo import ogr, osr
+def atomic_gpkg(path: str | os.PathLike) -> Iterator[Any]:
+    """``with atomic_gpkg(path) as ds:`` a new GeoPackage (OGR data source) written atomically:
+    create layers in ``ds``; at the end of the block ``ds`` is closed (``Destroy``: do not use
+    ``ds`` or its layers afterwards) *before* :func:`atomic_output` renames it (SQLite refuses to
+    finish a moved database); on any exception nothing is left behind."""
+    from osgeo import ogr
 
     with atomic_output(path) as tmp:
         drv = ogr.GetDriverByName("GPKG")
@@ -97,12 +103,37 @@ def atomic_gpkg_layer(
         if ds is None:
             raise InputError(f"cannot create {os.fspath(path)}: check that the folder is "
                              "writable.")
+        try:
+            yield ds
+        finally:
+            # closed here whatever references the caller still holds (``ds = None`` would not)
+            ds.Destroy()
+
+
+def wgs84_lonlat_srs() -> Any:
+    """EPSG:4326 as an OSR spatial reference in (lon, lat) axis order (GIS order)."""
+    from osgeo import osr
+
+    srs = osr.SpatialReference()
+    srs.ImportFromEPSG(4326)
+    srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
+    return srs
+
+
+@contextlib.contextmanager
+def atomic_gpkg_layer(
+    path: str | os.PathLike, name: str, geom_type: int, fields: list[tuple[str, int]]
+) -> Iterator[Any]:
+    """``with atomic_gpkg_layer(path, name, ogr.wkbPoint, [(field, ogr.OFTReal), ...]) as lyr:``
+    one EPSG:4326 (lon, lat axis order) GeoPackage layer written atomically (:func:`atomic_gpkg`):
+    ``lyr`` is the OGR layer inside a transaction; on success the transaction is committed and
+    the GeoPackage closed before the rename, on any exception nothing is left behind."""
+    from osgeo import ogr
+
+    with atomic_gpkg(path) as ds:
         lyr = None
         try:
-            srs = osr.SpatialReference()
-            srs.ImportFromEPSG(4326)
-            srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
-            lyr = ds.CreateLayer(name, srs, geom_type)
+            lyr = ds.CreateLayer(name, wgs84_lonlat_srs(), geom_type)
             if lyr is None:
                 raise InputError(f"cannot create the layer {name} in {os.fspath(path)}.")
             for field_name, field_type in fields:
@@ -111,4 +142,4 @@ def atomic_gpkg_layer(
             yield lyr
             lyr.CommitTransaction()
         finally:
-            lyr = ds = None  # noqa: F841 - closes the GeoPackage before the rename
+            lyr = None  # noqa: F841 - not used after the data source closes

@@ -68,7 +68,7 @@ from qgis.core import (
 
 from ..core.errors import InputError
 from ..core.feedback import Feedback, ensure_feedback
-from ..core.fileio import TEMP_MARKER, temp_path
+from ..core.fileio import TEMP_MARKER, atomic_output
 from . import style_path
 
 
@@ -301,14 +301,12 @@ def _write_project(found: list[tuple[ResultKind, Path]], folder: Path, out: Path
         fb.check_cancel()
 
         out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = temp_path(out)
-        try:
-            if not project.write(str(tmp)):
-                raise InputError(f"{out}: cannot write the project ({project.error()}).")
-            os.replace(tmp, out)
-        finally:
-            tmp.unlink(missing_ok=True)
-            Path(f"{tmp}~").unlink(missing_ok=True)
+        with atomic_output(out) as tmp:
+            try:
+                if not project.write(tmp):
+                    raise InputError(f"{out}: cannot write the project ({project.error()}).")
+            finally:
+                Path(f"{tmp}~").unlink(missing_ok=True)  # QGIS's backup of the temporary file
         return len(loaded)
     finally:
         project.clear()  # closes the datasets (inside _no_gdal_sidecars)

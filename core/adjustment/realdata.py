@@ -20,7 +20,8 @@ keypoints, the rpcm/s2p convention, the same as raw RPC offsets), so GDAL pixel 
 Evaluation (no ground truth needed):
 
 - :func:`triangulate`: multi-image forward intersection with any models having
-  ``project(lon, lat, h) -> (sample, line)``.
+  ``project(lon, lat, h) -> (sample, line)`` (:func:`egsm.core.intersection.triangulate`,
+  re-exported).
 - :func:`tie_residuals`: every tie point triangulated with given models (raw or reference
   RPCs, adjusted models), residual norms per observation.
 - :func:`held_out_evaluation`: adjust without a random ``fraction`` of the tie points, then
@@ -43,7 +44,8 @@ import numpy as np
 from ..conventions import RPC_PIXEL_SHIFT
 from ..errors import InputError
 from ..feedback import Feedback, ensure_feedback
-from ..geodesy import ecef_to_geodetic, enu_frame, geodetic_to_ecef
+from ..geodesy import ecef_to_geodetic
+from ..intersection import project_lin_models, project_models, triangulate
 from .block import Block, BlockImage, _floats, _read_csv
 
 __all__ = [
@@ -394,110 +396,8 @@ def subsample_points(block: Block, n_points: int, seed: int = 0) -> Block:
 
 
 # ------------------------------------------------------------------------------------------------
-# triangulation with arbitrary models
+# triangulation with arbitrary models: egsm.core.intersection (triangulate re-exported above)
 # ------------------------------------------------------------------------------------------------
-def _enu(X: np.ndarray) -> np.ndarray:
-    """(n, 3, 3): rows = east, north, up unit vectors (ECEF) at the ECEF points X."""
-    lon, lat, _ = ecef_to_geodetic(X[:, 0], X[:, 1], X[:, 2])
-    return enu_frame(np.asarray(lon), np.asarray(lat))
-
-
-def _project_lin(models: dict[str, Any], obs_image: np.ndarray, Xo: np.ndarray,
-                 step_m: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Projection (n, 2) px of ECEF points Xo (one per observation) and d(s, l)/d ECEF
-    (n, 2, 3) by central differences of ``step_m`` along east/north/up."""
-    n = Xo.shape[0]
-    pr = np.full((n, 2), np.nan)
-    J = np.full((n, 2, 3), np.nan)
-    E = _enu(Xo)
-    for iid in np.unique(obs_image):
-        rows = np.flatnonzero(obs_image == iid)
-        Xi, Ei = Xo[rows], E[rows]
-        allp = np.concatenate([Xi] + [Xi + sg * step_m * Ei[:, j, :] for j in range(3)
-                                      for sg in (1.0, -1.0)])
-        lon, lat, h = ecef_to_geodetic(allp[:, 0], allp[:, 1], allp[:, 2])
-        s, l_ = models[str(iid)].project(np.asarray(lon), np.asarray(lat), np.asarray(h))
-        s = np.asarray(s, float).reshape(7, rows.size)
-        l_ = np.asarray(l_, float).reshape(7, rows.size)
-        pr[rows, 0], pr[rows, 1] = s[0], l_[0]
-        d = np.stack([np.stack([(s[1 + 2 * j] - s[2 + 2 * j]) / (2 * step_m) for j in range(3)],
-                               axis=1),
-                      np.stack([(l_[1 + 2 * j] - l_[2 + 2 * j]) / (2 * step_m)
-                                for j in range(3)], axis=1)], axis=1)  # (n, 2, 3) d/dENU
-        J[rows] = np.einsum("nij,njk->nik", d, Ei)
-    return pr, J
-
-
-def triangulate(
-    models: dict[str, Any],
-    obs_point: np.ndarray,
-    obs_image: np.ndarray,
-    sample: np.ndarray,
-    line: np.ndarray,
-    *,
-    X0: np.ndarray | None = None,
-    init_models: dict[str, Any] | None = None,
-    h0: float = 0.0,
-    n_iter: int = 12,
-    tol_m: float = 1e-4,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Multi-image forward intersection (Gauss-Newton on each point's ECEF coordinates).
-
-    Args:
-        models: image id -> model with ``project(lon, lat, h) -> (sample, line)`` (GDAL px).
-        obs_point: (n_obs,) integer point index 0..n_pts-1 of each observation.
-        obs_image, sample, line: image id and measured GDAL pixel coordinates per observation.
-        X0: (n_pts, 3) initial ECEF points; default: localization of each point's first
-            observation at height ``h0`` through ``init_models`` (an RPC-like ``localize(s, l,
-            h) -> (lon, lat)``; default ``models`` if they have it, else ``model.rpc``).
-        n_iter, tol_m: iterations and point-step tolerance (m).
-
-    Returns:
-        (X (n_pts, 3) ECEF m, residuals (n_obs, 2) predicted - observed px). Points with fewer
-        than two usable rays keep their start (their residuals are still reported).
-    """
-    obs_point = np.asarray(obs_point, np.int64)
-    obs_image = np.asarray(obs_image).astype(str)
-    meas = np.stack([np.asarray(sample, float), np.asarray(line, float)], axis=1)
-    n_pts = int(obs_point.max()) + 1 if obs_point.size else 0
-    if X0 is None:
-        X0 = np.full((n_pts, 3), np.nan)
-        _, first = np.unique(obs_point, return_index=True)
-        for iid in np.unique(obs_image[first]):
-            o = first[obs_image[first] == iid]
-            m = (init_models or {}).get(iid) or models[iid]
-            loc = m if hasattr(m, "localize") else getattr(m, "rpc", None)
-            if loc is None:
-                raise InputError(f"triangulate: model of image {iid} cannot localize; give X0 "
-                                 "or init_models.")
-            lon, lat = loc.localize(meas[o, 0], meas[o, 1], np.full(o.size, h0))
-            x, y, z = geodetic_to_ecef(np.asarray(lon), np.asarray(lat), np.full(o.size, h0))
-            X0[obs_point[o]] = np.stack([np.ravel(x), np.ravel(y), np.ravel(z)], axis=1)
-    X = np.array(X0, float, copy=True)
-    rays = np.bincount(obs_point, minlength=n_pts)
-    solvable = rays >= 2
-    res = np.full((obs_point.size, 2), np.nan)
-    for _ in range(n_iter):
-        pr, J = _project_lin(models, obs_image, X[obs_point])
-        res = pr - meas
-        ok = np.all(np.isfinite(res), axis=1) & np.all(np.isfinite(J), axis=(1, 2))
-        r = np.where(ok[:, None], res, 0.0)
-        Jz = np.where(ok[:, None, None], J, 0.0)
-        N = np.zeros((n_pts, 3, 3))
-        b = np.zeros((n_pts, 3))
-        np.add.at(N, obs_point, np.einsum("nki,nkj->nij", Jz, Jz))
-        np.add.at(b, obs_point, -np.einsum("nki,nk->ni", Jz, r))
-        tr = np.trace(N, axis1=1, axis2=2)
-        N += (1e-10 * np.maximum(tr, 1e-12))[:, None, None] * np.eye(3)
-        dX = np.linalg.solve(N, b[:, :, None])[:, :, 0]
-        dX[~solvable | ~np.all(np.isfinite(dX), axis=1)] = 0.0
-        X += dX
-        if float(np.max(np.abs(dX), initial=0.0)) < tol_m:
-            break
-    pr, _ = _project_lin(models, obs_image, X[obs_point])
-    return X, pr - meas
-
-
 def tie_residuals(models: dict[str, Any], block: Block, *, h0: float | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Triangulate every point of ``block`` with ``models``; (residual norm per observation px,
@@ -606,7 +506,7 @@ def ray_angles(models: dict[str, Any], obs_point: np.ndarray, obs_image: np.ndar
     eigenvalue of ``mean_o d_o d_o^T``, ``2 asin(sqrt(lambda_2))`` (exactly the angle between
     two rays; the spread of several)."""
     obs_point = np.asarray(obs_point, np.int64)
-    _, J = _project_lin(models, np.asarray(obs_image).astype(str), X[obs_point])
+    _, J = project_lin_models(models, np.asarray(obs_image).astype(str), X[obs_point])
     d = np.cross(J[:, 0], J[:, 1])
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     n = X.shape[0]
@@ -635,7 +535,7 @@ def held_out_errors(models: dict[str, Any], block: Block, points: np.ndarray, *,
     X, _ = triangulate(models, vpt, im_r, block.obs_sample[rows], block.obs_line[rows],
                        init_models=init, h0=h0)
     im_l = block.obs_image[left]
-    pr, _ = _project_lin(models, im_l, X)
+    pr = project_models(models, im_l, X)
     r = pr - np.stack([block.obs_sample[left], block.obs_line[left]], axis=1)
     return HeldOutErrors(vpid, im_l, r, ray_angles(models, vpt, im_r, X), evaluated)
 

@@ -47,67 +47,61 @@ def write_outputs(res: Any, out_dir: str, *, report: bool = True, layers: bool =
 
 def write_gpkg(res: Any, path: str) -> str:
     """GeoPackage with layers ``points`` (adjusted points, precision, differences) and
-    ``residuals`` (observations at their adjusted ground point, residuals px); atomic."""
-    from osgeo import ogr, osr
+    ``residuals`` (observations at their adjusted ground point, residuals px); atomic
+    (:func:`~egsm.core.fileio.atomic_gpkg`)."""
+    from osgeo import ogr
 
-    from ..fileio import temp_path
+    from ..fileio import atomic_gpkg, wgs84_lonlat_srs
 
-    tmp = str(temp_path(path))
-    drv = ogr.GetDriverByName("GPKG")
-    ds = drv.CreateDataSource(tmp)
-    if ds is None:
-        raise OSError(f"cannot create {path}")
-    srs = osr.SpatialReference()
-    srs.ImportFromEPSG(4326)
     p = res.points
-    lyr = ds.CreateLayer("points", srs, ogr.wkbPoint25D)
-    for name, t in (("point_id", ogr.OFTString), ("role", ogr.OFTString),
-                    ("height", ogr.OFTReal), ("sigma_e_m", ogr.OFTReal),
-                    ("sigma_n_m", ogr.OFTReal), ("sigma_u_m", ogr.OFTReal),
-                    ("n_rays", ogr.OFTInteger), ("d_e_m", ogr.OFTReal), ("d_n_m", ogr.OFTReal),
-                    ("d_u_m", ogr.OFTReal)):
-        lyr.CreateField(ogr.FieldDefn(name, t))
-    ds.StartTransaction()
-    for k in range(len(p)):
-        f = ogr.Feature(lyr.GetLayerDefn())
-        vals = [str(p.point_id[k]), str(p.role[k]), float(p.h[k]), float(p.sigma_e[k]),
-                float(p.sigma_n[k]), float(p.sigma_u[k]), int(p.n_rays[k])] + [
-            float(v) for v in p.d_enu[k]]
-        for j, v in enumerate(vals):
-            if isinstance(v, float) and not np.isfinite(v):
-                continue
-            f.SetField(j, v)
-        g = ogr.Geometry(ogr.wkbPoint25D)
-        g.AddPoint(float(p.lon[k]), float(p.lat[k]), float(p.h[k]))
-        f.SetGeometry(g)
-        lyr.CreateFeature(f)
-    ds.CommitTransaction()
     r = res.residuals
     idx = p._index()
-    lyr = ds.CreateLayer("residuals", srs, ogr.wkbPoint)
-    for name, t in (("point_id", ogr.OFTString), ("image_id", ogr.OFTString),
-                    ("role", ogr.OFTString), ("sample", ogr.OFTReal), ("line", ogr.OFTReal),
-                    ("res_sample_px", ogr.OFTReal), ("res_line_px", ogr.OFTReal),
-                    ("rejected", ogr.OFTInteger)):
-        lyr.CreateField(ogr.FieldDefn(name, t))
-    ds.StartTransaction()
-    for k in range(len(r)):
-        f = ogr.Feature(lyr.GetLayerDefn())
-        vals = [str(r.point_id[k]), str(r.image_id[k]), str(r.role[k]), float(r.sample[k]),
-                float(r.line[k]), float(r.sample_res[k]), float(r.line_res[k]),
-                int(r.rejected[k])]
-        for j, v in enumerate(vals):
-            if isinstance(v, float) and not np.isfinite(v):
-                continue
-            f.SetField(j, v)
-        j = idx[str(r.point_id[k])]
-        g = ogr.Geometry(ogr.wkbPoint)
-        g.AddPoint_2D(float(p.lon[j]), float(p.lat[j]))
-        f.SetGeometry(g)
-        lyr.CreateFeature(f)
-    ds.CommitTransaction()
-    ds = None
-    os.replace(tmp, path)
+    with atomic_gpkg(path) as ds:
+        srs = wgs84_lonlat_srs()
+        lyr = ds.CreateLayer("points", srs, ogr.wkbPoint25D)
+        for name, t in (("point_id", ogr.OFTString), ("role", ogr.OFTString),
+                        ("height", ogr.OFTReal), ("sigma_e_m", ogr.OFTReal),
+                        ("sigma_n_m", ogr.OFTReal), ("sigma_u_m", ogr.OFTReal),
+                        ("n_rays", ogr.OFTInteger), ("d_e_m", ogr.OFTReal),
+                        ("d_n_m", ogr.OFTReal), ("d_u_m", ogr.OFTReal)):
+            lyr.CreateField(ogr.FieldDefn(name, t))
+        ds.StartTransaction()
+        for k in range(len(p)):
+            f = ogr.Feature(lyr.GetLayerDefn())
+            vals = [str(p.point_id[k]), str(p.role[k]), float(p.h[k]), float(p.sigma_e[k]),
+                    float(p.sigma_n[k]), float(p.sigma_u[k]), int(p.n_rays[k])] + [
+                float(v) for v in p.d_enu[k]]
+            for j, v in enumerate(vals):
+                if isinstance(v, float) and not np.isfinite(v):
+                    continue
+                f.SetField(j, v)
+            g = ogr.Geometry(ogr.wkbPoint25D)
+            g.AddPoint(float(p.lon[k]), float(p.lat[k]), float(p.h[k]))
+            f.SetGeometry(g)
+            lyr.CreateFeature(f)
+        ds.CommitTransaction()
+        lyr = ds.CreateLayer("residuals", srs, ogr.wkbPoint)
+        for name, t in (("point_id", ogr.OFTString), ("image_id", ogr.OFTString),
+                        ("role", ogr.OFTString), ("sample", ogr.OFTReal), ("line", ogr.OFTReal),
+                        ("res_sample_px", ogr.OFTReal), ("res_line_px", ogr.OFTReal),
+                        ("rejected", ogr.OFTInteger)):
+            lyr.CreateField(ogr.FieldDefn(name, t))
+        ds.StartTransaction()
+        for k in range(len(r)):
+            f = ogr.Feature(lyr.GetLayerDefn())
+            vals = [str(r.point_id[k]), str(r.image_id[k]), str(r.role[k]), float(r.sample[k]),
+                    float(r.line[k]), float(r.sample_res[k]), float(r.line_res[k]),
+                    int(r.rejected[k])]
+            for j, v in enumerate(vals):
+                if isinstance(v, float) and not np.isfinite(v):
+                    continue
+                f.SetField(j, v)
+            j = idx[str(r.point_id[k])]
+            g = ogr.Geometry(ogr.wkbPoint)
+            g.AddPoint_2D(float(p.lon[j]), float(p.lat[j]))
+            f.SetGeometry(g)
+            lyr.CreateFeature(f)
+        ds.CommitTransaction()
     return path
 
 

@@ -2,9 +2,10 @@
 
 Triangulation
     Each track (one ground point seen in ``n >= 2`` images) gets the ground point ``X = (lon,
-    lat, h)`` minimising ``sum_k |RPC_k(X) - o_k'|^2`` over its observations ``o_k'`` (Gauss-Newton,
-    vectorised over tracks; Jacobians by central differences of the RPCs, parameters in metres:
-    east, north, up; a few iterations from the matcher's own ground estimate).
+    lat, h)`` minimising ``sum_k w_k |RPC_k(X) - o_k'|^2`` over its observations ``o_k'``: the
+    core's multi-image forward intersection (:mod:`egsm.core.intersection`: Gauss-Newton on ECEF
+    points, vectorised over tracks, Jacobians by central differences of the RPCs along east,
+    north, up; a few iterations from the matcher's own ground estimate).
 
 Bias compensation (the RFM affine model of Grodecki & Dial 2003, as the paper's RFM block
 adjustment, Section III)
@@ -40,7 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..conventions import WGS84_A, WGS84_E2
+from .. import intersection
+from ..geodesy import ecef_to_geodetic, geodetic_to_ecef
 from ..rpc.model import RPCModel
 
 #: Images with fewer observations than this get a shift-only bias correction.
@@ -48,25 +50,6 @@ MIN_OBS_AFFINE = 12
 
 #: Huber threshold of the bias fit, in robust standard deviations.
 HUBER_K = 2.0
-
-
-def _metres_per_degree(lat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(east, north) metres per degree of longitude / latitude on the WGS84 ellipsoid."""
-    phi = np.radians(lat)
-    e2 = WGS84_E2
-    w = np.sqrt(1.0 - e2 * np.sin(phi) ** 2)
-    n_rad = WGS84_A / w
-    m_rad = WGS84_A * (1.0 - e2) / w**3
-    return np.radians(1.0) * n_rad * np.cos(phi), np.radians(1.0) * m_rad
-
-
-def _bincount3(idx: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
-    """Sum ``values`` (m, ...) into ``n`` bins by ``idx`` (m,)."""
-    flat = values.reshape(values.shape[0], -1)
-    out = np.empty((n, flat.shape[1]))
-    for c in range(flat.shape[1]):
-        out[:, c] = np.bincount(idx, weights=flat[:, c], minlength=n)
-    return out.reshape((n,) + values.shape[1:])
 
 
 def triangulate(
@@ -82,72 +65,26 @@ def triangulate(
     weights: np.ndarray | None = None,
     n_iter: int = 6,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Least-squares ground points of tracks (module docstring).
+    """Least-squares ground points of tracks (module docstring): the core's multi-image forward
+    intersection (:func:`egsm.core.intersection.triangulate`) in geodetic coordinates.
 
     Args:
         models: the RPC of every image; track, image: (m,) track and image index of each
-            observation; s, l: (m,) observations (GDAL px); lon0, lat0, h0: (n_tracks,) start.
+            observation; s, l: (m,) observations (GDAL px); lon0, lat0, h0: (n_tracks,) start
+            (WGS84 deg, ellipsoidal m).
         weights: (m,) observation weights (default 1).
+        n_iter: at most this many Gauss-Newton steps (stops earlier below 0.1 mm).
 
     Returns:
-        (lon, lat, h, res_s, res_l): ground points and residuals ``RPC(X) - observation`` (px).
+        (lon, lat, h, res_s, res_l): ground points (tracks with < 2 observations keep their
+        start) and residuals ``RPC(X) - observation`` (px).
     """
-    n_t = lon0.size
-    lon, lat, h = lon0.astype(float).copy(), lat0.astype(float).copy(), h0.astype(float).copy()
-    wgt = np.ones(track.size) if weights is None else weights
-    res_s = np.full(track.size, np.nan)
-    res_l = np.full(track.size, np.nan)
-    groups = [(k, np.flatnonzero(image == k)) for k in range(len(models))]
-    groups = [(k, g) for k, g in groups if g.size]
-    d_m = 0.5  # central-difference step, metres
-    for it in range(n_iter + 1):
-        kx, ky = _metres_per_degree(lat)
-        jac = np.zeros((track.size, 2, 3))
-        for k, g in groups:
-            t = track[g]
-            m = models[k]
-            lo, la, hh = lon[t], lat[t], h[t]
-            ps, pl = m.project(lo, la, hh)
-            res_s[g] = ps - s[g]
-            res_l[g] = pl - l[g]
-            if it == n_iter:
-                continue
-            dlo, dla = d_m / kx[t], d_m / ky[t]
-            e1 = m.project(np.r_[lo + dlo, lo - dlo, lo, lo, lo, lo],
-                           np.r_[la, la, la + dla, la - dla, la, la],
-                           np.r_[hh, hh, hh, hh, hh + d_m, hh - d_m])
-            n = g.size
-            for c, arr in enumerate(e1):
-                a = arr.reshape(6, n)
-                jac[g, c, 0] = (a[0] - a[1]) / (2 * d_m)
-                jac[g, c, 1] = (a[2] - a[3]) / (2 * d_m)
-                jac[g, c, 2] = (a[4] - a[5]) / (2 * d_m)
-        if it == n_iter:
-            break
-        r = np.column_stack([res_s, res_l])
-        ok = np.all(np.isfinite(r), axis=1) & np.all(np.isfinite(jac), axis=(1, 2))
-        w = np.where(ok, wgt, 0.0)
-        jw = np.where(ok[:, None, None], jac, 0.0) * w[:, None, None]
-        rr = np.where(ok[:, None], r, 0.0)
-        nmat = _bincount3(track, np.einsum("mci,mcj->mij", jw, np.where(
-            ok[:, None, None], jac, 0.0)), n_t)
-        rhs = _bincount3(track, np.einsum("mci,mc->mi", jw, rr), n_t)
-        nmat += 1e-9 * (np.trace(nmat, axis1=1, axis2=2)[:, None, None] + 1e-12) * np.eye(3)
-        with np.errstate(invalid="ignore"):
-            step = -np.linalg.solve(nmat, rhs[..., None])[..., 0]
-        step = np.where(np.isfinite(step), step, 0.0)
-        lon += step[:, 0] / kx
-        lat += step[:, 1] / ky
-        h += step[:, 2]
-        if np.max(np.abs(step), initial=0.0) < 1e-4:
-            # one more pass for the final residuals
-            for k, g in groups:
-                t = track[g]
-                ps, pl = models[k].project(lon[t], lat[t], h[t])
-                res_s[g] = ps - s[g]
-                res_l[g] = pl - l[g]
-            break
-    return lon, lat, h, res_s, res_l
+    x, y, z = geodetic_to_ecef(lon0, lat0, h0)
+    X0 = np.stack([np.ravel(x), np.ravel(y), np.ravel(z)], axis=1)
+    X, res = intersection.triangulate(models, track, image, s, l, X0=X0, weights=weights,
+                                      n_iter=n_iter, tol_m=1e-4)
+    lon, lat, h = ecef_to_geodetic(X[:, 0], X[:, 1], X[:, 2])
+    return np.asarray(lon), np.asarray(lat), np.asarray(h), res[:, 0].copy(), res[:, 1].copy()
 
 
 @dataclass(frozen=True)

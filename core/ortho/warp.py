@@ -48,7 +48,7 @@ import pyproj
 
 from ..errors import Cancelled, DEMError, EgsmError, InputError
 from ..feedback import Feedback, ensure_feedback
-from ..fileio import temp_path
+from ..fileio import atomic_output
 
 __all__ = ["OrthoResult", "OutputGrid", "orthorectify", "warp_by_inverse_map"]
 
@@ -246,65 +246,62 @@ def warp_by_inverse_map(
         raise InputError(f"map step {step!r} must be >= 1 px.")
     tile_x = max(sx, (int(tile) // sx) * sx)
     tile_y = max(sy, (int(tile) // sy) * sy)
-    tmp = str(temp_path(out))
     geoloc = f"/vsimem/egsm_geoloc_{uuid.uuid4().hex}.tif"
     n_valid = 0
-    try:
-        dst = gdal.GetDriverByName("GTiff").Create(
-            tmp, int(width), int(height), nb, dtype,
-            ["TILED=YES", "COMPRESS=DEFLATE", "BIGTIFF=IF_SAFER"])
-        if dst is None:
-            raise InputError(f"{out}: GDAL cannot create the output ({gdal.GetLastErrorMsg()}).")
-        if grid is not None:
-            dst.SetGeoTransform(list(grid.geotransform))
-            dst.SetProjection(grid.crs_wkt)
-        for b in range(1, nb + 1):
-            band = dst.GetRasterBand(b)
-            if nodata is not None:
-                band.SetNoDataValue(float(nodata))
-            ci = src.GetRasterBand(b).GetColorInterpretation()
-            band.SetColorInterpretation(ci)
-        if rpc_metadata:
-            dst.SetMetadata(rpc_metadata, "RPC")
-        warp_opts = ["INIT_DEST=NO_DATA" if nodata is not None else "INIT_DEST=0"]
-        if kernel_scale_one:
-            warp_opts += ["XSCALE=1", "YSCALE=1"]
-        tiles = [(x0, y0) for y0 in range(0, int(height), tile_y)
-                 for x0 in range(0, int(width), tile_x)]
-        fill = 0 if nodata is None else nodata
-        for k, (x0, y0) in enumerate(tiles):
-            fb.check_cancel()
-            tw, th = min(tile_x, width - x0), min(tile_y, height - y0)
-            nx, ny = int(math.ceil(tw / sx)) + 1, int(math.ceil(th / sy)) + 1
-            gx, gy = np.meshgrid(x0 + np.arange(nx) * float(sx), y0 + np.arange(ny) * float(sy))
-            s, l_ = map_fn(gx, gy)
-            s = np.where(np.isfinite(s) & np.isfinite(l_), s, np.nan)
-            l_ = np.where(np.isfinite(s), l_, np.nan)
-            inside = (np.nanmax(s, initial=-np.inf) > -2 and np.nanmin(s, initial=np.inf) < sw + 2
-                      and np.nanmax(l_, initial=-np.inf) > -2
-                      and np.nanmin(l_, initial=np.inf) < sh + 2)
-            arrs = None
-            if inside:
-                arrs = _warp_tile(gdal, src, geoloc, s, l_, tw, th, nb, dtype, (sx, sy),
-                                  resampling, nodata, warp_opts, fb, k, len(tiles))
+    with atomic_output(out) as tmp:
+        dst = None
+        try:
+            dst = gdal.GetDriverByName("GTiff").Create(
+                tmp, int(width), int(height), nb, dtype,
+                ["TILED=YES", "COMPRESS=DEFLATE", "BIGTIFF=IF_SAFER"])
+            if dst is None:
+                raise InputError(f"{out}: GDAL cannot create the output "
+                                 f"({gdal.GetLastErrorMsg()}).")
+            if grid is not None:
+                dst.SetGeoTransform(list(grid.geotransform))
+                dst.SetProjection(grid.crs_wkt)
             for b in range(1, nb + 1):
-                a = arrs[b - 1] if arrs is not None else np.full((th, tw), fill)
-                if b == 1:
-                    n_valid += int(np.count_nonzero(a != fill)) if nodata is not None else a.size
-                if dst.GetRasterBand(b).WriteArray(a, x0, y0) != 0:
-                    raise InputError(f"{out}: GDAL write failed ({gdal.GetLastErrorMsg()}).")
-            fb.set_progress(100.0 * (k + 1) / len(tiles))
-        dst.FlushCache()
-        dst = None
-        os.replace(tmp, out)
-    except BaseException:
-        dst = None
-        for f in (tmp, tmp + ".aux.xml"):
-            if os.path.exists(f):
-                os.remove(f)
-        raise
-    finally:
-        gdal.Unlink(geoloc)
+                band = dst.GetRasterBand(b)
+                if nodata is not None:
+                    band.SetNoDataValue(float(nodata))
+                ci = src.GetRasterBand(b).GetColorInterpretation()
+                band.SetColorInterpretation(ci)
+            if rpc_metadata:
+                dst.SetMetadata(rpc_metadata, "RPC")
+            warp_opts = ["INIT_DEST=NO_DATA" if nodata is not None else "INIT_DEST=0"]
+            if kernel_scale_one:
+                warp_opts += ["XSCALE=1", "YSCALE=1"]
+            tiles = [(x0, y0) for y0 in range(0, int(height), tile_y)
+                     for x0 in range(0, int(width), tile_x)]
+            fill = 0 if nodata is None else nodata
+            for k, (x0, y0) in enumerate(tiles):
+                fb.check_cancel()
+                tw, th = min(tile_x, width - x0), min(tile_y, height - y0)
+                nx, ny = int(math.ceil(tw / sx)) + 1, int(math.ceil(th / sy)) + 1
+                gx, gy = np.meshgrid(x0 + np.arange(nx) * float(sx), y0 + np.arange(ny) * float(sy))
+                s, l_ = map_fn(gx, gy)
+                s = np.where(np.isfinite(s) & np.isfinite(l_), s, np.nan)
+                l_ = np.where(np.isfinite(s), l_, np.nan)
+                inside = (np.nanmax(s, initial=-np.inf) > -2
+                          and np.nanmin(s, initial=np.inf) < sw + 2
+                          and np.nanmax(l_, initial=-np.inf) > -2
+                          and np.nanmin(l_, initial=np.inf) < sh + 2)
+                arrs = None
+                if inside:
+                    arrs = _warp_tile(gdal, src, geoloc, s, l_, tw, th, nb, dtype, (sx, sy),
+                                      resampling, nodata, warp_opts, fb, k, len(tiles))
+                for b in range(1, nb + 1):
+                    a = arrs[b - 1] if arrs is not None else np.full((th, tw), fill)
+                    if b == 1:
+                        n_valid += (int(np.count_nonzero(a != fill)) if nodata is not None
+                                    else a.size)
+                    if dst.GetRasterBand(b).WriteArray(a, x0, y0) != 0:
+                        raise InputError(f"{out}: GDAL write failed ({gdal.GetLastErrorMsg()}).")
+                fb.set_progress(100.0 * (k + 1) / len(tiles))
+            dst.FlushCache()
+        finally:
+            dst = None  # closes the output before the rename (or the clean-up on error)
+            gdal.Unlink(geoloc)
     return n_valid / float(max(1, int(width) * int(height)))
 
 

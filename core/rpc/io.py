@@ -49,7 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, RPCFormatError
-from ..fileio import TEMP_MARKER, atomic_write_text, temp_path
+from ..fileio import TEMP_MARKER, atomic_output, atomic_write_text
 from . import formats_dimap, formats_gdal, formats_misc
 from .formats_common import (
     COEFF_KEYS,
@@ -521,21 +521,12 @@ def write_raster_with_rpc(
         src_path = Path(os.fspath(source_raster))
         if src_path.exists() and p.exists() and os.path.samefile(src_path, p):
             raise InputError(f"{p}: would overwrite its own source raster; choose another name.")
-    tmp = temp_path(p)
-    try:
-        with formats_gdal.gdal_errors() as msgs:
-            try:
-                _write_raster(gdal, tmp, md, width, height, src_path, drv_name, msgs)
-            except RuntimeError as exc:  # caller enabled GDAL exceptions
-                raise InputError(f"{p}: GDAL could not write the raster ({exc}).") from exc
-        os.replace(tmp, p)
-        aux = Path(str(tmp) + ".aux.xml")
-        if aux.exists():
-            os.replace(aux, Path(str(p) + ".aux.xml"))
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        Path(str(tmp) + ".aux.xml").unlink(missing_ok=True)
-        raise
+    # a PAM sidecar GDAL writes beside the temporary raster belongs to the output
+    with atomic_output(p, sidecars=(".aux.xml",)) as tmp, formats_gdal.gdal_errors() as msgs:
+        try:
+            _write_raster(gdal, Path(tmp), md, width, height, src_path, drv_name, msgs)
+        except RuntimeError as exc:  # caller enabled GDAL exceptions
+            raise InputError(f"{p}: GDAL could not write the raster ({exc}).") from exc
 
 
 def _write_raster(gdal, tmp: Path, md: dict[str, str], width: int, height: int,
