@@ -31,6 +31,26 @@ _MODEL_TITLES = ("EGSM self-calibration (position/attitude Chebyshev + CCD segme
                  "RFM affine bias compensation (Grodecki & Dial)")
 AFFINE = ("full", "shift")
 PASS_SHARED = ("auto", True, False)
+#: GCP_SWEEP models (both, in the order of the seed's Tables I and IV)
+SWEEP_MODELS = ("rfm-affine", "egsm")
+
+
+def parse_gcp_sweep(text: str) -> list[int | str]:
+    """GCP_SWEEP text ``"0,1,4,8,all"`` -> ``[0, 1, 4, 8, "all"]`` (empty -> ``[]``: off).
+
+    Raises ValueError for anything but comma-separated integers >= 0 and ``all``."""
+    out: list[int | str] = []
+    for tok in (text or "").replace(";", ",").split(","):
+        tok = tok.strip().lower()
+        if not tok:
+            continue
+        if tok == "all":
+            out.append("all")
+        elif tok.isdigit():
+            out.append(int(tok))
+        else:
+            raise ValueError(tok)
+    return out
 
 
 class BlockAdjustmentAlgorithm(EgsmAlgorithm):
@@ -46,6 +66,14 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
     GCP_SIGMA_H = "GCP_SIGMA_H"
     POINTS_FILE = "POINTS_FILE"
     POINTS_IMAGE = "POINTS_IMAGE"
+    OBS_LAYER = "OBS_LAYER"
+    OBS_POINT_FIELD = "OBS_POINT_FIELD"
+    OBS_IMAGE_FIELD = "OBS_IMAGE_FIELD"
+    OBS_SAMPLE_FIELD = "OBS_SAMPLE_FIELD"
+    OBS_LINE_FIELD = "OBS_LINE_FIELD"
+    OBS_SIGMA_FIELD = "OBS_SIGMA_FIELD"
+    GCP_SWEEP = "GCP_SWEEP"
+    GCP_SWEEP_CSV = "GCP_SWEEP_CSV"
     MODEL = "MODEL"
     AFFINE = "AFFINE"
     ATTITUDE_ORDER = "ATTITUDE_ORDER"
@@ -111,6 +139,19 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         "more images).\n"
         "Compare: also adjust with the other model (EGSM / RFM affine) and put both side by "
         "side in report.html (the other's files in a sub-folder named after it).\n"
+        "Observations layer: image observations from any OGR layer or attribute table "
+        "(GeoPackage, CSV, shapefile; no geometry needed) instead of observations.csv (they "
+        "replace it): one row per measurement with point id, image id (images.csv), sample and "
+        "line in pixels in the convention of observations.csv (GDAL: x right, y down, (0, 0) = "
+        "top-left corner of the top-left pixel) and optionally a sigma in pixels (empty = the "
+        "layer's field 'sigma' if any, else 1 px). Observations of unknown images, outside "
+        "their image or of points seen by one image only are dropped and counted in the log.\n"
+        "GCP sweep: after the run, adjust again with both models (RFM affine and EGSM, the same "
+        "options) for each number of GCPs of a comma-separated list, e.g. 0,1,4,8,all (GCPs "
+        "chosen among the control point ids, or the points with role control: 1 = nearest the "
+        "centre, 2-4 = nearest the corners, then farthest-point sampling; the block's check "
+        "points are the fixed check set), and write gcp_sweep.csv and gcp_sweep.html (tables "
+        "like the seed's Tables I and IV, RMSE plot like its Fig. 8).\n"
         "Outputs: adjusted models (<image_id>_egsm.json, or refined <image_id>_RPC.TXT for "
         "RFM affine), residuals.csv, points.csv, adjustment.gpkg (points and residual "
         "layers), report.html (check-point tables, residual plots, attitude curves), and three "
@@ -156,6 +197,22 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             extension="points", optional=True))
         self.addParameter(QgsProcessingParameterString(
             self.POINTS_IMAGE, self.tr("Image id of the .points file"), optional=True))
+        self.addParameter(QgsProcessingParameterVectorLayer(
+            self.OBS_LAYER, self.tr("Image observations layer or table (any OGR source; "
+                                    "replaces observations.csv)"),
+            [QgsProcessing.TypeVector], optional=True))
+        for key, label, default in (
+                (self.OBS_POINT_FIELD, "Observation point id field", "point_id"),
+                (self.OBS_IMAGE_FIELD, "Observation image id field (images.csv ids)",
+                 "image_id"),
+                (self.OBS_SAMPLE_FIELD, "Sample field (px, x right, as observations.csv)",
+                 "sample"),
+                (self.OBS_LINE_FIELD, "Line field (px, y down, as observations.csv)", "line"),
+                (self.OBS_SIGMA_FIELD, "Sigma field (px; empty = field 'sigma' if present)",
+                 None)):
+            self.addParameter(QgsProcessingParameterField(
+                key, self.tr(label), defaultValue=default,
+                parentLayerParameterName=self.OBS_LAYER, optional=True))
         self.addParameter(QgsProcessingParameterEnum(
             self.MODEL, self.tr("Model"), options=[self.tr(t) for t in _MODEL_TITLES],
             defaultValue=0))
@@ -189,12 +246,17 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         adv.append(QgsProcessingParameterBoolean(
             self.COMPARE, self.tr("Also run the other model and compare in the report"),
             defaultValue=False))
+        adv.append(QgsProcessingParameterString(
+            self.GCP_SWEEP, self.tr("GCP sweep: numbers of GCPs, e.g. 0,1,4,8,all (empty = "
+                                    "off)"), defaultValue="", optional=True))
         for p in adv:
             p.setFlags(p.flags() | QgsProcessingParameterDefinition.FlagAdvanced)
             self.addParameter(p)
         self.addParameter(QgsProcessingParameterFolderDestination(
             self.OUTPUT_FOLDER, self.tr("Output folder")))
         self.addOutput(QgsProcessingOutputFile(self.REPORT, self.tr("HTML report")))
+        self.addOutput(QgsProcessingOutputFile(
+            self.GCP_SWEEP_CSV, self.tr("GCP sweep table (gcp_sweep.csv; empty when off)")))
         for key, text in ((self.SIGMA0, "A posteriori sigma0 (px)"),
                           (self.N_REJECTED, "Rejected observations"),
                           (self.CHECK_RMSE_XY, "Check-point RMSE XY (m)"),
@@ -248,16 +310,31 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         robust = self.parameterAsBool(parameters, self.ROBUST, context)
         vce = self.parameterAsBool(parameters, self.VARIANCE_COMPONENTS, context)
         compare = self.parameterAsBool(parameters, self.COMPARE, context)
+        sweep_txt = self.parameterAsString(parameters, self.GCP_SWEEP, context) or ""
+        try:
+            sweep = parse_gcp_sweep(sweep_txt)
+        except ValueError as exc:
+            raise QgsProcessingException(self.tr(
+                "GCP_SWEEP must be empty (off) or comma-separated numbers of GCPs (integers >= "
+                "0) and/or all, e.g. 0,1,4,8,all; got {!r}").format(sweep_txt)) from exc
+        n_cand = len(control) if control else int(sum(r == "control" for r in block.pt_role))
+        too_many = [c for c in sweep if c != "all" and c > n_cand]
+        if too_many:
+            raise QgsProcessingException(self.tr(
+                "GCP_SWEEP asks for {} GCPs but the block has {} candidate GCPs (control "
+                "point ids or points with role control); use at most {} or all.").format(
+                    max(too_many), n_cand, n_cand))
         out = self.parameterAsFileOutput(parameters, self.OUTPUT_FOLDER, context)
         if not out:
             raise QgsProcessingException(self.tr("No output folder given (OUTPUT_FOLDER)."))
         os.makedirs(out, exist_ok=True)
         feedback.pushInfo(self.tr("Adjusting {} with the {} model").format(folder, model))
-        res = self.run_core(
-            adjust_block, block, model, control=control, affine=affine,
-            attitude_order=order or None, ccd_segments=ccd, pass_shared=pass_shared,
-            dem=True if use_dem else None, robust=robust, variance_components=vce or False,
-            compare=compare, feedback=self.core_feedback(feedback))
+        cfb = self.core_feedback(feedback)
+        options = dict(affine=affine, attitude_order=order or None, ccd_segments=ccd,
+                       pass_shared=pass_shared, dem=True if use_dem else None, robust=robust,
+                       variance_components=vce or False)
+        res = self.run_core(adjust_block, block, model, control=control, compare=compare,
+                            feedback=cfb.scaled(0, 50) if sweep else cfb, **options)
         files = res.write(out)
         s = res.summary()
         for m in res.messages:
@@ -267,6 +344,23 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             "{:.3f} m, Z {:.3f} m").format(res.sigma0, res.iterations, s["n_rejected"],
                                           res.check_stats["XY"]["rmse"],
                                           res.check_stats["Z"]["rmse"]))
+        sweep_csv = ""
+        if sweep:
+            from ..core.adjustment.sweep import gcp_sweep
+
+            feedback.pushInfo(self.tr("GCP sweep ({}) with {}").format(
+                ",".join(map(str, sweep)), " and ".join(SWEEP_MODELS)))
+            sw = self.run_core(gcp_sweep, block, sweep, SWEEP_MODELS, candidates=control,
+                               feedback=cfb.scaled(50, 100), **options)
+            sweep_csv = sw.to_csv(os.path.join(out, "gcp_sweep.csv"))
+            sw.write_report(os.path.join(out, "gcp_sweep.html"))
+            for r in sw.rows:
+                feedback.pushInfo(self.tr(
+                    "  {} {:>8} GCPs: check RMSE XY {:.3f} m, Z {:.3f} m{}").format(
+                        r.model, r.label, r.check["XY"]["rmse"], r.check["Z"]["rmse"],
+                        "" if r.converged else f" (not converged: {r.reason})"))
+            feedback.pushInfo(self.tr("GCP sweep table: {} (GCP_SWEEP_CSV), report {}").format(
+                sweep_csv, os.path.join(out, "gcp_sweep.html")))
         layers = {}
         self._layer_styles = {}
         for key, fname, rkey, style, title in self.LAYERS:
@@ -280,6 +374,7 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             **layers,
             self.OUTPUT_FOLDER: out,
             self.REPORT: files.get("report", ""),
+            self.GCP_SWEEP_CSV: sweep_csv,
             self.SIGMA0: res.sigma0,
             self.N_REJECTED: s["n_rejected"],
             self.CHECK_RMSE_XY: res.check_stats["XY"]["rmse"],
@@ -310,9 +405,8 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             idf = self.parameterAsString(parameters, self.GCP_ID_FIELD, context) or "point_id"
             hf = self.parameterAsString(parameters, self.GCP_HEIGHT_FIELD, context) or "height"
             rf = self.parameterAsString(parameters, self.GCP_ROLE_FIELD, context) or None
-            uri = QgsProviderRegistry.instance().decodeUri(layer.providerType(), layer.source())
-            path = uri.get("path") or layer.source().split("|", 1)[0]
-            pts = self.run_core(read_point_layer, path, layer=uri.get("layerName") or None,
+            path, lname = self._ogr_source(layer, self.GCP_LAYER)
+            pts = self.run_core(read_point_layer, path, layer=lname,
                                 point_field=idf, image_field=None, sample_field=None,
                                 line_field=None, height_field=hf, role_field=rf)
             if not rf:
@@ -320,6 +414,7 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
             block = self.run_core(block.with_points, pts, **sig)
             feedback.pushInfo(self.tr("{} points from {} (GCP_LAYER)").format(
                 len(pts["point_id"]), layer.name()))
+        block = self._observation_layer(block, parameters, context, feedback)
         pfile = self.parameterAsFile(parameters, self.POINTS_FILE, context)
         if pfile:
             image_id = self.parameterAsString(parameters, self.POINTS_IMAGE, context)
@@ -333,9 +428,54 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
                     "folder."))
             from ..core.dem import DemHeightSource
 
-            dem = block.dem if hasattr(block.dem, "heights") else DemHeightSource(block.dem)
+            dem = block.dem if hasattr(block.dem, "heights") else self.run_core(
+                DemHeightSource, block.dem, "ellipsoid")
             gcps = self.run_core(read_qgis_points, pfile, image_id, height=dem)
             block = self.run_core(block.with_points, gcps, gcps, **sig)
             feedback.pushInfo(self.tr("{} GCPs of {} from {} (POINTS_FILE)").format(
                 len(gcps["point_id"]), image_id, pfile))
+        return block
+
+    @staticmethod
+    def _ogr_source(layer, key):
+        """(file path, layer name or None) of a file-based vector layer, for the OGR readers."""
+        uri = QgsProviderRegistry.instance().decodeUri(layer.providerType(), layer.source())
+        path = uri.get("path") or layer.source().split("|", 1)[0]
+        if path.startswith("file://"):
+            path = path[7:].split("?", 1)[0]
+        if not os.path.isfile(path):
+            raise QgsProcessingException(
+                f"{key}: the layer {layer.name()!r} ({layer.providerType()} provider) is not a "
+                "file OGR can read; save it as a GeoPackage, CSV or shapefile and give that.")
+        return path, (uri.get("layerName") or None)
+
+    def _observation_layer(self, block, parameters, context, feedback):
+        """Replace the block's observations by those of OBS_LAYER (drops counted)."""
+        from ..core.adjustment.block import read_observation_layer
+
+        if not parameters.get(self.OBS_LAYER):
+            return block
+        layer = self.parameterAsVectorLayer(parameters, self.OBS_LAYER, context)
+        if layer is None:
+            raise QgsProcessingException(self.tr("OBS_LAYER: cannot load {!r}.").format(
+                parameters.get(self.OBS_LAYER)))
+        names = {}
+        for key, default in ((self.OBS_POINT_FIELD, "point_id"),
+                             (self.OBS_IMAGE_FIELD, "image_id"),
+                             (self.OBS_SAMPLE_FIELD, "sample"), (self.OBS_LINE_FIELD, "line")):
+            names[key] = self.parameterAsString(parameters, key, context) or default
+        sigma = self.parameterAsString(parameters, self.OBS_SIGMA_FIELD, context) or None
+        if sigma is None and "sigma" in [f.name().lower() for f in layer.fields()]:
+            sigma = "sigma"
+        path, lname = self._ogr_source(layer, self.OBS_LAYER)
+        obs = self.run_core(
+            read_observation_layer, path, layer=lname, point_field=names[self.OBS_POINT_FIELD],
+            image_field=names[self.OBS_IMAGE_FIELD], sample_field=names[self.OBS_SAMPLE_FIELD],
+            line_field=names[self.OBS_LINE_FIELD], sigma_field=sigma)
+        n_before = len(block.messages)
+        block = self.run_core(block.with_observations, *obs, source=layer.name())
+        feedback.pushInfo(self.tr("{} observations from {} (OBS_LAYER), {} usable").format(
+            len(obs[0]), layer.name(), block.n_observations))
+        for m in block.messages[n_before:]:
+            feedback.pushInfo(m)
         return block

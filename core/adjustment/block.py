@@ -5,7 +5,9 @@ A :class:`Block` is what :func:`egsm.core.adjustment.adjust_block` adjusts. Buil
 ``images.csv``, ``observations.csv``, ``points.csv``, optional ``dem.tif``), with
 :meth:`Block.from_simulated` (an in-memory :class:`~egsm.core.simulate.SimulatedBlock`), or
 directly from arrays. Extra readers: :func:`read_point_layer` (any OGR point/table layer with
-field choices) and :func:`read_qgis_points` (QGIS georeferencer ``.points`` GCP files).
+field choices), :func:`read_observation_layer` (image observations from any OGR table, e.g. a
+GeoPackage; :meth:`Block.with_observations` puts them in a block) and :func:`read_qgis_points`
+(QGIS georeferencer ``.points`` GCP files).
 
 Conventions: image coordinates are GDAL pixels ``(sample, line)`` ((0, 0) = top-left corner of
 the top-left pixel); ground WGS84 lon/lat degrees, ellipsoidal heights metres; sigmas px / m.
@@ -27,7 +29,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["BlockImage", "Block", "read_block", "read_point_layer", "read_qgis_points"]
+__all__ = ["BlockImage", "Block", "as_block", "read_block", "read_point_layer",
+           "read_observation_layer", "read_qgis_points"]
 
 #: Margin (px) outside the image within which an observation is still accepted.
 OUTSIDE_TOLERANCE_PX = 0.5
@@ -219,19 +222,87 @@ class Block:
             if unknown:
                 raise InputError(f"observations of unknown images {unknown[:5]}; the block's "
                                  f"images are {self.image_ids}.")
-            old = {(a, b) for a, b in zip(op, oi, strict=True)}
-            keep = np.array([(a, b) not in old for a, b in zip(self.obs_point, self.obs_image,
-                                                                 strict=True)], bool)
             sig = np.asarray(observations.get("sigma", np.full(op.size, np.nan)), float)
-            blk.obs_point = np.concatenate([self.obs_point[keep], op])
-            blk.obs_image = np.concatenate([self.obs_image[keep], oi])
-            blk.obs_sample = np.concatenate([self.obs_sample[keep],
-                                             np.asarray(observations["sample"], float)])
-            blk.obs_line = np.concatenate([self.obs_line[keep],
-                                           np.asarray(observations["line"], float)])
-            blk.obs_sigma = np.concatenate([self.obs_sigma[keep], sig])
+            (blk.obs_point, blk.obs_image, blk.obs_sample, blk.obs_line,
+             blk.obs_sigma) = self._merged_observations(
+                op, oi, np.asarray(observations["sample"], float),
+                np.asarray(observations["line"], float), sig)
         blk.__post_init__()
         return blk
+
+    def _merged_observations(
+        self, op: np.ndarray, oi: np.ndarray, sample: np.ndarray, line: np.ndarray,
+        sigma: np.ndarray,
+    ) -> tuple[np.ndarray, ...]:
+        """This block's observation columns with ``op, oi, sample, line, sigma`` appended; an
+        old row of an appended (point, image) pair is left out (the new one replaces it)."""
+        new_key = np.char.add(np.char.add(op.astype(str), "\x00"), oi.astype(str))
+        old_key = np.char.add(np.char.add(self.obs_point.astype(str), "\x00"),
+                              self.obs_image.astype(str))
+        keep = ~np.isin(old_key, new_key)
+        return (np.concatenate([self.obs_point[keep], op]),
+                np.concatenate([self.obs_image[keep], oi]),
+                np.concatenate([self.obs_sample[keep], sample]),
+                np.concatenate([self.obs_line[keep], line]),
+                np.concatenate([self.obs_sigma[keep], sigma]))
+
+    def with_observations(
+        self,
+        point_id: Any,
+        image_id: Any,
+        sample: Any,
+        line: Any,
+        sigma: Any = None,
+        *,
+        mode: str = "replace",
+        validate: bool = True,
+        source: str | None = None,
+    ) -> Block:
+        """A copy whose image observations come from these arrays (e.g. an observation layer).
+
+        Args:
+            point_id, image_id: one id per observation (str; matched to ``points.csv`` and
+                the image list).
+            sample, line: image coordinates, px, in the convention of ``observations.csv``
+                (GDAL pixels, (0, 0) = top-left corner of the top-left pixel).
+            sigma: a priori sigma per observation (px); None / NaN = the median of the
+                others (1 px when none is given), as for ``observations.csv``.
+            mode: "replace" (default: the block's observations are replaced, what a user
+                giving a layer expects) or "append" (added to the block's observations; a
+                (point, image) pair already in the block is replaced by the new row).
+            validate: apply :meth:`validated` (the drop rules of every adjustment: unknown
+                image ids, coordinates outside the image, duplicates, points seen by one image
+                only; counts in ``drops``, one message per reason) before returning; a block
+                with no usable observation left raises InputError.
+            source: name of the origin for the message (e.g. the layer path).
+
+        Control/check points and images are unchanged; the block is not modified.
+        """
+        if mode not in ("replace", "append"):
+            raise InputError(f"with_observations: mode {mode!r}; choose replace or append.")
+        op = np.asarray(point_id, dtype=object).astype(str).ravel()
+        oi = np.asarray(image_id, dtype=object).astype(str).ravel()
+        n = op.size
+        cols = {}
+        for name, v in (("image_id", oi), ("sample", sample), ("line", line)):
+            a = np.asarray(v, dtype=object if name == "image_id" else float).ravel()
+            if a.size != n:
+                raise InputError(f"with_observations: {name} has {a.size} values for {n} "
+                                 "point ids; every observation needs one of each.")
+            cols[name] = a
+        sig = (np.full(n, np.nan) if sigma is None
+               else np.broadcast_to(np.asarray(sigma, float), (n,)).astype(float))
+        if mode == "append":
+            arrays = self._merged_observations(op, oi, cols["sample"], cols["line"], sig)
+        else:
+            arrays = (op, oi, cols["sample"], cols["line"], sig)
+        what = f" from {source}" if source else ""
+        msg = (f"observations replaced by {n} row(s){what}" if mode == "replace"
+               else f"{n} observation row(s) appended{what}")
+        blk = replace(self, obs_point=arrays[0], obs_image=arrays[1], obs_sample=arrays[2],
+                      obs_line=arrays[3], obs_sigma=arrays[4], drops=dict(self.drops),
+                      messages=list(self.messages) + [msg])
+        return blk.validated() if validate else blk
 
     def validated(self) -> Block:
         """A copy without the observations that cannot be used (counts in ``drops``)."""
@@ -254,9 +325,6 @@ class Block:
                  f"unknown image id, not in the image list (e.g. {names})")
         bad = ~(np.isfinite(self.obs_sample) & np.isfinite(self.obs_line))
         drop(bad, "not_finite", "sample/line missing or not a number")
-        sig_bad = ~(self.obs_sigma > 0)
-        if np.any(sig_bad):
-            self.obs_sigma = np.where(sig_bad, np.nan, self.obs_sigma)
         outside = np.zeros(self.n_observations, bool)
         for im in self.images:
             w, h = im.size()
@@ -287,6 +355,8 @@ class Block:
         drop(single, "single_image_point", "tie/check point seen by one image only")
         out = self.select_observations(keep)
         out.drops, out.messages = drops, msgs
+        with np.errstate(invalid="ignore"):  # sigma <= 0 or missing: the median of the others
+            out.obs_sigma = np.where(out.obs_sigma > 0, out.obs_sigma, np.nan)
         out.obs_sigma = np.where(np.isfinite(out.obs_sigma), out.obs_sigma,
                                  np.nanmedian(out.obs_sigma) if np.any(
                                      np.isfinite(out.obs_sigma)) else 1.0)
@@ -324,18 +394,35 @@ def _read_csv(path: str, required: tuple[str, ...], what: str) -> dict[str, list
     return cols
 
 
-def _floats(col: list[str], path: str, name: str) -> np.ndarray:
+def _floats(col: list[Any], path: str, name: str, *, first_row: int = 2,
+            kind: str = "column") -> np.ndarray:
+    """Numbers of one table column: ``""`` / None = NaN, anything else must parse as a float
+    (InputError naming ``path``, the column and the row: ``first_row`` = number of the first
+    value's row, 2 for a CSV file with a header line, 1 for the features of a layer)."""
     out = np.empty(len(col))
     for k, v in enumerate(col):
-        if v == "":
+        if v is None or v == "":
             out[k] = math.nan
             continue
         try:
             out[k] = float(v)
-        except ValueError:
-            raise InputError(f"{path}: column {name!r} row {k + 2}: {v!r} is not a number."
-                             ) from None
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: {kind} {name!r} row {k + first_row}: {v!r} is not a "
+                             "number.") from None
     return out
+
+
+def as_block(block: Any) -> Block:
+    """A :class:`Block` from a block folder (:func:`read_block`), a Block (returned as is) or a
+    :class:`~egsm.core.simulate.SimulatedBlock` (:meth:`Block.from_simulated`)."""
+    if isinstance(block, Block):
+        return block
+    if isinstance(block, (str, os.PathLike)):
+        return read_block(block)
+    if hasattr(block, "nominal_model") and hasattr(block, "observations"):
+        return Block.from_simulated(block)
+    raise InputError(f"block must be a folder, a Block or a SimulatedBlock, got "
+                     f"{type(block).__name__}.")
 
 
 def read_block(
@@ -419,6 +506,134 @@ def read_block(
                  dem=dem if os.path.isfile(dem) else None, folder=folder)
 
 
+def _open_layer(source: Any, layer: str | int | None) -> tuple[Any, Any, str, list[str]]:
+    """Open an OGR layer: ``source`` a path or a QGIS OGR layer source
+    (``/path/file.gpkg|layername=obs``); ``layer`` a name or index (default: the source's
+    ``layername``/``layerid``, else the first layer). Returns (dataset, layer, label, field
+    names); the dataset must be kept alive while the layer is used."""
+    from osgeo import ogr
+
+    text = os.fspath(source)
+    path, _, opts = text.partition("|")
+    for item in opts.split("|") if opts else []:
+        key, _, val = item.partition("=")
+        if layer is None and key.strip().lower() == "layername" and val:
+            layer = val
+        elif layer is None and key.strip().lower() == "layerid" and val.strip().isdigit():
+            layer = int(val)
+    ds = ogr.Open(path)
+    if ds is None:
+        raise InputError(f"{path}: cannot open as a vector layer or table (OGR); give a "
+                         "GeoPackage, CSV, shapefile or another file OGR reads.")
+    lyr = ds.GetLayer(layer if layer is not None else 0)
+    if lyr is None:
+        names = [ds.GetLayer(i).GetName() for i in range(ds.GetLayerCount())]
+        raise InputError(f"{path}: no layer {layer!r}; layers: {names}.")
+    label = path if layer is None else f"{path} (layer {layer})"
+    defn = lyr.GetLayerDefn()
+    names = [defn.GetFieldDefn(i).GetName() for i in range(defn.GetFieldCount())]
+    return ds, lyr, label, names
+
+
+def _field_finder(label: str, names: list[str]) -> Any:
+    """``find(name, what, required)`` -> the layer's field name (case-insensitive match), None
+    when absent and not required; InputError naming the field and the available ones."""
+    lower = {n.lower(): n for n in names}
+
+    def find(name: str | None, what: str, required: bool) -> str | None:
+        if not name:
+            if required:
+                raise InputError(f"{label}: no field given for the {what}; fields: {names}.")
+            return None
+        if name.lower() in lower:
+            return lower[name.lower()]
+        if required:
+            raise InputError(f"{label}: field {name!r} ({what}) not found; fields: {names}.")
+        return None
+
+    return find
+
+
+def _id_text(v: Any) -> str:
+    """An id field value as text (integers stored as reals lose their ``.0``)."""
+    if isinstance(v, float) and v.is_integer():
+        return str(int(v))
+    return "" if v is None else str(v).strip()
+
+
+def _layer_columns(lyr: Any, fields: list[str]) -> dict[str, list[Any]]:
+    """The raw values of ``fields`` over all features, in feature order."""
+    defn = lyr.GetLayerDefn()
+    idx = [defn.GetFieldIndex(f) for f in fields]
+    cols: dict[str, list[Any]] = {f: [] for f in fields}
+    lyr.ResetReading()
+    for feat in lyr:
+        for f, i in zip(fields, idx, strict=True):
+            cols[f].append(feat.GetField(i) if feat.IsFieldSetAndNotNull(i) else None)
+    return cols
+
+
+def read_observation_layer(
+    source: Any,
+    *,
+    layer: str | int | None = None,
+    point_field: str = "point_id",
+    image_field: str = "image_id",
+    sample_field: str = "sample",
+    line_field: str = "line",
+    sigma_field: str | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Image observations from any OGR layer or table (GeoPackage, CSV, shapefile .dbf, ...).
+
+    One row per measurement, like ``observations.csv``; no geometry needed (a geometry is
+    ignored). Field names are matched case-insensitively; the defaults are the column names of
+    ``observations.csv``.
+
+    Args:
+        source: file path or QGIS OGR layer source (``/path/obs.gpkg|layername=obs``).
+        layer: layer name or index (default: the source's layername, else the first layer).
+        point_field, image_field: point id / image id fields (text or integer).
+        sample_field, line_field: image coordinates, px, in the convention of
+            ``observations.csv`` (GDAL pixels, (0, 0) = top-left corner of the top-left pixel);
+            numeric fields or text holding numbers.
+        sigma_field: a priori sigma (px) per observation, or None (NaN: the adjustment uses
+            the median of the given sigmas, 1 px when there is none).
+
+    Returns:
+        ``(point_id, image_id, sample, line, sigma)`` arrays (str, str, float px, float px,
+        float px), in feature order; empty numbers are NaN (dropped later by
+        :meth:`Block.validated`).
+
+    Raises:
+        InputError: unreadable source, missing field (named with the available ones), a
+        non-numeric value (field and row, 1 = the first feature), an empty id, no rows.
+    """
+    ds, lyr, label, names = _open_layer(source, layer)
+    find = _field_finder(label, names)
+    pf = find(point_field, "point id", True)
+    imf = find(image_field, "image id", True)
+    sf = find(sample_field, "sample (px)", True)
+    lf = find(line_field, "line (px)", True)
+    sgf = find(sigma_field, "sigma (px)", True) if sigma_field else None
+    cols = _layer_columns(lyr, [f for f in (pf, imf, sf, lf, sgf) if f])
+    del lyr, ds
+    n = len(cols[pf])
+    if n == 0:
+        raise InputError(f"{label}: no observation rows.")
+    out_ids = []
+    for f, what in ((pf, "point id"), (imf, "image id")):
+        ids = np.array([_id_text(v) for v in cols[f]], dtype=object)
+        empty = np.flatnonzero(ids == "")
+        if empty.size:
+            raise InputError(f"{label}: field {f!r} ({what}) is empty in row(s) "
+                             f"{(empty[:5] + 1).tolist()}.")
+        out_ids.append(ids.astype(str))
+    num = [_floats(cols[f], label, f, first_row=1, kind="field") for f in (sf, lf)]
+    sig = (_floats(cols[sgf], label, sgf, first_row=1, kind="field") if sgf
+           else np.full(n, np.nan))
+    return out_ids[0], out_ids[1], num[0], num[1], sig
+
+
 def read_point_layer(
     path: str,
     *,
@@ -433,80 +648,72 @@ def read_point_layer(
     """Read observations or ground points from any OGR layer (GeoPackage, CSV, shapefile, ...).
 
     With ``sample_field``/``line_field`` present the rows are observations (``point_id``,
-    ``image_id``, ``sample``, ``line``); otherwise ground points from the geometry (lon/lat,
-    reprojected to WGS84) and ``height_field``. Returns a dict of arrays; InputError naming the
-    missing field and the available ones.
+    ``image_id``, ``sample``, ``line``; :func:`read_observation_layer`); otherwise ground
+    points from the geometry (lon/lat, reprojected to WGS84) and ``height_field``. Returns a
+    dict of arrays; InputError naming the missing field and the available ones.
     """
-    from osgeo import ogr, osr
+    from osgeo import osr
 
-    ds = ogr.Open(os.fspath(path))
-    if ds is None:
-        raise InputError(f"{path}: cannot open as a vector layer (OGR).")
-    lyr = ds.GetLayer(layer if layer is not None else 0)
-    if lyr is None:
-        raise InputError(f"{path}: no layer {layer!r}.")
-    defn = lyr.GetLayerDefn()
-    names = [defn.GetFieldDefn(i).GetName() for i in range(defn.GetFieldCount())]
-    lower = {n.lower(): n for n in names}
-
-    def fld(name: str | None, required: bool) -> str | None:
-        if name is None:
-            return None
-        if name.lower() in lower:
-            return lower[name.lower()]
-        if required:
-            raise InputError(f"{path}: field {name!r} not found; fields: {names}.")
-        return None
-
-    pf = fld(point_field, True)
-    sf, lf = fld(sample_field, False), fld(line_field, False)
-    obs_mode = sf is not None and lf is not None
-    imf = fld(image_field, obs_mode)
-    out: dict[str, list[Any]] = {"point_id": []}
-    if obs_mode:
-        out.update(image_id=[], sample=[], line=[])
-    else:
-        out.update(lon=[], lat=[], height=[], role=[])
+    ds, lyr, label, names = _open_layer(path, layer)
+    find = _field_finder(label, names)
+    pf = find(point_field, "point id", True)
+    sf = find(sample_field, "sample (px)", False)
+    lf = find(line_field, "line (px)", False)
+    if sf is not None and lf is not None:
+        del lyr, ds
+        pid, iid, s_, l_, _ = read_observation_layer(
+            path, layer=layer, point_field=pf, image_field=image_field or "image_id",
+            sample_field=sf, line_field=lf)
+        return {"point_id": pid, "image_id": iid, "sample": s_, "line": l_}
+    out: dict[str, list[Any]] = {"point_id": [], "lon": [], "lat": [], "height": [], "role": []}
     ct = None
     srs = lyr.GetSpatialRef()
-    if not obs_mode and srs is not None:
+    if srs is not None:
         wgs = osr.SpatialReference()
         wgs.ImportFromEPSG(4326)
         wgs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
         srs.SetAxisMappingStrategy(osr.OAMS_TRADITIONAL_GIS_ORDER)
         ct = osr.CoordinateTransformation(srs, wgs)
-    hf, rf = fld(height_field, False), fld(role_field, False)
-    for f in lyr:
-        out["point_id"].append(str(f.GetField(pf)))
-        if obs_mode:
-            out["image_id"].append(str(f.GetField(imf)))
-            out["sample"].append(float(f.GetField(sf)))
-            out["line"].append(float(f.GetField(lf)))
-        else:
-            g = f.GetGeometryRef()
-            if g is None:
-                raise InputError(f"{path}: feature {f.GetFID()} has no geometry.")
-            x, y = g.GetX(), g.GetY()
-            z = g.GetZ() if g.Is3D() else math.nan
-            if ct is not None:
-                x, y, _ = ct.TransformPoint(x, y)
-            out["lon"].append(x)
-            out["lat"].append(y)
-            out["height"].append(float(f.GetField(hf)) if hf and f.GetField(hf) is not None
-                                 else z)
-            out["role"].append(str(f.GetField(rf)).lower() if rf else "control")
+    hf = find(height_field, "height (m)", False)
+    rf = find(role_field, "role", False)
+    for k, f in enumerate(lyr, start=1):
+        out["point_id"].append(_id_text(f.GetField(pf)))
+        g = f.GetGeometryRef()
+        if g is None:
+            raise InputError(f"{label}: feature {f.GetFID()} has no geometry.")
+        x, y = g.GetX(), g.GetY()
+        z = g.GetZ() if g.Is3D() else math.nan
+        if ct is not None:
+            x, y, _ = ct.TransformPoint(x, y)
+        out["lon"].append(x)
+        out["lat"].append(y)
+        hv = f.GetField(hf) if hf else None
+        out["height"].append(z if hv is None else _floats([hv], label, hf, first_row=k,
+                                                           kind="field")[0])
+        out["role"].append(str(f.GetField(rf)).lower() if rf else "control")
     return {k: np.asarray(v) for k, v in out.items()}
 
 
 def read_qgis_points(
     path: str, image_id: str, *, height: Any = None, image_height: int | None = None
 ) -> dict[str, np.ndarray]:
-    """GCPs of a QGIS georeferencer ``.points`` file (``mapX,mapY,sourceX,sourceY,enable,...``).
+    """GCPs of a QGIS georeferencer ``.points`` file of one image.
 
-    ``mapX``/``mapY`` must be WGS84 lon/lat (a ``#CRS:`` header naming another CRS is
-    reprojected through pyproj); ``sourceY`` is negative in the georeferencer (pixel rows
-    downwards) and becomes ``line = -sourceY``. Heights come from ``height`` (a number or a
-    height source such as a DEM; required, the file has none). Disabled rows are dropped.
+    Format (QGIS writes it; QGIS 3.22 names the pixel columns ``pixelX,pixelY``, 3.26 and later
+    ``sourceX,sourceY``; both are read)::
+
+        #CRS: <WKT or authority id of the map coordinates' CRS>      (optional line)
+        mapX,mapY,pixelX,pixelY,enable,dX,dY,residual
+        116.1234,39.9876,1520.25,-3310.5,1,0,0,0
+
+    ``mapX``/``mapY``: map coordinates in the ``#CRS`` (WGS84 lon/lat without that line;
+    reprojected to WGS84 lon/lat through pyproj otherwise). ``pixelX``/``pixelY``: the
+    georeferencer's pixel coordinates of the unreferenced raster, x right from the left edge
+    and y **negative** downwards from the top edge, so ``sample = pixelX`` and ``line =
+    -pixelY`` in the GDAL convention ((0, 0) = top-left corner of the top-left pixel).
+    ``enable`` 0 drops the row. Heights come from ``height`` (a number or a height source such
+    as a DEM; required, the file has none). Point ids are ``<image_id>_gcp<row>`` (1-based
+    over all rows, disabled ones included).
     """
     crs = None
     rows = []
@@ -526,25 +733,40 @@ def read_qgis_points(
     if not rows:
         raise InputError(f"{path}: no GCP in the .points file.")
     header = [h.strip().lower() for h in rows[0].split(",")]
-    need = ("mapx", "mapy", "sourcex", "sourcey")
-    for c in need:
+    for new_name, old_name in (("sourcex", "pixelx"), ("sourcey", "pixely")):
+        if new_name not in header and old_name in header:
+            header[header.index(old_name)] = new_name
+    for c in ("mapx", "mapy", "sourcex", "sourcey"):
         if c not in header:
-            raise InputError(f"{path}: missing column {c!r} (header {header}).")
+            raise InputError(f"{path}: missing column {c!r} (header {header}); a georeferencer "
+                             ".points file starts with mapX,mapY,pixelX,pixelY,enable (or "
+                             "mapX,mapY,sourceX,sourceY,enable).")
     vals = [[v.strip() for v in r.split(",")] for r in rows[1:]]
+    if not vals:
+        raise InputError(f"{path}: no GCP in the .points file (header only).")
     col = {h: [v[i] if i < len(v) else "" for v in vals] for i, h in enumerate(header)}
-    x = np.array(col["mapx"], float)
-    y = np.array(col["mapy"], float)
-    en = np.array([v != "0" for v in col.get("enable", ["1"] * len(vals))], bool)
-    if crs and crs.upper() not in ("EPSG:4326", ""):
+    x, y, sx, sy = (_floats(col[c], path, c, kind="column") for c in
+                    ("mapx", "mapy", "sourcex", "sourcey"))
+    en = np.array([v.strip().lower() not in ("0", "false") for v in
+                   col.get("enable", ["1"] * len(vals))], bool)
+    bad = en & ~(np.isfinite(x) & np.isfinite(y) & np.isfinite(sx) & np.isfinite(sy))
+    if np.any(bad):
+        raise InputError(f"{path}: row(s) {(np.flatnonzero(bad)[:5] + 2).tolist()} lack map or "
+                         "pixel coordinates.")
+    if crs:
         import pyproj
 
-        tr = pyproj.Transformer.from_crs(pyproj.CRS.from_user_input(crs), 4326, always_xy=True)
-        x, y = tr.transform(x, y)
+        try:
+            src = pyproj.CRS.from_user_input(crs)
+        except pyproj.exceptions.CRSError as exc:
+            raise InputError(f"{path}: unreadable #CRS line ({exc}).") from exc
+        if not src.equals(pyproj.CRS.from_epsg(4326), ignore_axis_order=True):
+            tr = pyproj.Transformer.from_crs(src, 4326, always_xy=True)
+            x, y = tr.transform(x, y)
     if height is None:
         raise InputError(f"{path}: a .points file has no heights; give a DEM or a height.")
     h = height.heights(x, y) if hasattr(height, "heights") else np.full(x.size, float(height))
     ids = np.array([f"{image_id}_gcp{k + 1}" for k in range(x.size)], dtype=object)
-    line = -np.array(col["sourcey"], float)
     return {"point_id": ids[en], "image_id": np.full(int(en.sum()), image_id, dtype=object),
-            "sample": np.array(col["sourcex"], float)[en], "line": line[en], "lon": x[en],
-            "lat": y[en], "height": np.asarray(h, float)[en]}
+            "sample": sx[en], "line": -sy[en], "lon": np.asarray(x, float)[en],
+            "lat": np.asarray(y, float)[en], "height": np.asarray(h, float)[en]}
