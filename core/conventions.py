@@ -30,6 +30,12 @@ WGS84_A = 6378137.0
 WGS84_F = 1.0 / 298.257223563
 WGS84_B = WGS84_A * (1.0 - WGS84_F)
 WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
+#: Earth rotation rate (IERS / WGS84), rad/s: ECEF = Rz(-OMEGA_EARTH t) ECI.
+OMEGA_EARTH = 7.2921150e-5
+#: WGS84 gravitational constant GM, m^3/s^2.
+GM_EARTH = 3.986004418e14
+#: Second zonal harmonic of the Earth's gravity field (EGM2008 / WGS84, unnormalised).
+J2_EARTH = 1.08262668e-3
 
 #: EPSG codes
 EPSG_GEODETIC_3D = 4979

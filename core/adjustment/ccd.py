@@ -10,12 +10,16 @@ fitted to the residuals (sample and line component) in ``[s_j - window, s_j)`` a
 ``[s_j, s_j + window)``; the difference of the two fits at ``s_j`` divided by its standard
 error (from the scatter about the fits) gives ``z_s``, ``z_l``; ``chi2 = z_s^2 + z_l^2`` (2 dof).
 Joints are taken greedily by decreasing ``chi2`` above ``threshold`` (default 25: noise alone
-exceeds it with probability exp(-12.5) ~ 4e-6 per candidate), at least ``min_segment_px``
+exceeds it with probability exp(-12.5) ~ 4e-6 per candidate; the adjustment uses 20, exp(-10)
+~ 5e-5, i.e. ~0.5 % per round over ~100 candidates, since a false joint only costs a few
+parameters while a missed one leaves its step in the models), at least ``min_segment_px``
 apart, then refined to the best position within +-``step_px`` on a 1 px grid. The adjustment
 (:func:`egsm.core.adjustment.adjust_block`) takes one joint per sensor and round, re-adjusts
 with it (the new segment's own quadratic absorbs the smooth shapes a single quadratic leaves,
 which a local straight-line test can mistake for steps) and looks again, up to
-``max_joints`` rounds.
+``max_joints`` rounds. Once a joint is found, the other joints of the equal-chip layouts
+through it (:func:`equal_layouts`) are tested at their a-priori positions
+(:func:`confirm_joints`, chi2 > 9).
 """
 
 from __future__ import annotations
@@ -101,3 +105,44 @@ def detect_joints(s: np.ndarray, res: np.ndarray, width: float, *, window: float
         joints.append((best, float(np.max(fchi))))
         taken |= np.abs(cand - cand[k]) < min_seg
     return sorted(j for j, _ in joints), sorted(joints)
+
+
+def equal_layouts(joints: list[float], width: float, *, max_segments: int = 16,
+                  tol_px: float = 8.0) -> list[list[float]]:
+    """Every layout of ``n`` equal segments (2 <= n <= ``max_segments``, ascending) whose
+    interior joints ``k * width / n`` contain each detected joint within ``tol_px``.
+
+    Push-broom focal planes are butted from identical CCD chips, so once a joint is found the
+    other joints of an equal layout are candidates known in advance; they are tested with
+    :func:`confirm_joints` at those positions (one test each, so a lower threshold than the
+    free search's) by the adjustment."""
+    out = []
+    if not joints:
+        return out
+    j = np.asarray(joints, float)
+    for n in range(2, max_segments + 1):
+        seg = width / n
+        k = np.round(j / seg)
+        if np.all((k >= 1) & (k <= n - 1)) and np.all(np.abs(j - k * seg) <= tol_px):
+            out.append([float(seg * i) for i in range(1, n)])
+    return out
+
+
+def confirm_joints(s: np.ndarray, res: np.ndarray, positions: list[float], width: float, *,
+                   threshold: float = 9.0, window: float | None = None,
+                   search_px: float = 4.0) -> list[tuple[float, float]]:
+    """Joints among a-priori ``positions`` whose step statistic (best within ``+-search_px``,
+    1 px grid) exceeds ``threshold`` (chi2, 2 dof; 9: p ~ 0.011 per position)."""
+    s = np.asarray(s, float)
+    res = np.asarray(res, float)
+    ok = np.all(np.isfinite(res), axis=1) & np.isfinite(s)
+    s, res = s[ok], res[ok]
+    window = float(window or max(64.0, width / 24.0))
+    out = []
+    for p in positions:
+        fine = np.arange(p - search_px, p + search_px + 0.5, 1.0)
+        chi = np.array([step_statistic(s, res, c, window) for c in fine])
+        k = int(np.argmax(chi))
+        if chi[k] > threshold:
+            out.append((float(fine[k]), float(chi[k])))
+    return out

@@ -28,7 +28,7 @@ from ..feedback import Feedback, ensure_feedback
 from ..fileio import atomic_write_text
 from ..geodesy import ecef_to_geodetic, geodetic_to_ecef
 from . import stats as st
-from .block import Block, read_block
+from .block import Block, as_block
 from .selfcal import DEFAULT_SIGMAS, EgsmProblem, JitterSpec
 from .solver import PointPriors, enu_frames, intersect_points, solve
 
@@ -158,17 +158,6 @@ class AdjustmentResult:
 
 
 # ------------------------------------------------------------------------------------------------
-def _as_block(block: Any) -> Block:
-    if isinstance(block, Block):
-        return block
-    if isinstance(block, (str, os.PathLike)):
-        return read_block(block)
-    if hasattr(block, "nominal_model") and hasattr(block, "observations"):
-        return Block.from_simulated(block)
-    raise InputError(f"adjust_block: block must be a folder, a Block or a SimulatedBlock, got "
-                     f"{type(block).__name__}.")
-
-
 def _height_source(dem: Any, blk: Block) -> Any:
     if dem is None or dem is False:
         return None
@@ -183,21 +172,22 @@ def _height_source(dem: Any, blk: Block) -> Any:
     return DemHeightSource(os.fspath(dem), "ellipsoid")
 
 
-def _egsm_models(blk: Block) -> dict[str, Any]:
+def egsm_models(blk: Block, feedback: Feedback | None = None) -> dict[str, Any]:
+    """Image id -> EGSM of every image of ``blk``: its own model, or recovered from its RPC
+    (:func:`egsm.core.egsm.recover.recover_egsm`). Raises InputError for an image with
+    neither."""
+    fb = ensure_feedback(feedback)
     out = {}
     for im in blk.images:
         if im.model is not None and hasattr(im.model, "attitude_correction"):
             out[im.image_id] = im.model
             continue
         if im.rpc is None:
-            raise InputError(f"image {im.image_id}: no RPC and no EGSM model.")
-        try:
-            from ..egsm.recover import recover_egsm  # type: ignore[import-not-found]
-        except ImportError as exc:
-            raise InputError(
-                f"image {im.image_id}: the EGSM must be recovered from its RPC, but "
-                "egsm.core.egsm.recover is not available in this version; give "
-                "<image_id>_egsm.json models in the block folder.") from exc
+            raise InputError(f"image {im.image_id}: no RPC and no EGSM model; give its RPC "
+                             "or an <image_id>_egsm.json model in the block folder.")
+        from ..egsm.recover import recover_egsm
+
+        fb.check_cancel()
         out[im.image_id] = recover_egsm(im.rpc, image_id=im.image_id)
     return out
 
@@ -229,7 +219,7 @@ def adjust_block(
     control: list[str] | None = None,
     affine: str = "full",
     orbit_order: int | None = None,
-    attitude_order: int | dict[str, int] | None = None,
+    attitude_order: int | tuple[int, int, int] | dict[str, Any] | None = None,
     ccd_segments: int | list[float] | dict[str, Any] | str = "auto",
     pass_shared: bool | str = "auto",
     jitter_frequencies: dict[str, list[float]] | list[float] | None = None,
@@ -251,10 +241,17 @@ def adjust_block(
             points); default: every point with role "control".
         affine: "full" (6 parameters per image) or "shift" (2) for "rfm-affine".
         orbit_order: Chebyshev order of the position offsets (default 1).
-        attitude_order: order of the attitude deflections: an int or per-image dict (fixed), or
-            None (adaptive: start at 2, raised by 2 per image while its residuals along the
-            line show systematic error, up to ``max_attitude_order``; with the pass-shared
-            jitter model per-image constant offsets, orbit and attitude order 0, raised by 1).
+        attitude_order: order of the attitude deflections: an int, a (roll, pitch, yaw) tuple
+            or a per-image dict of either (fixed), or None (adaptive, seed Section V-D: start at
+            2, each axis raised by 2 while the image's residuals along the line show systematic
+            error on that axis (:func:`.stats.axis_systematic_index`: sample residuals ->
+            roll, line residuals -> pitch, CCD-position-weighted line residuals -> yaw), up to
+            ``max_attitude_order``; with the pass-shared jitter model per-image constant
+            offsets, orbit and attitude order 0, raised by 1). Raising only the axes that ask
+            for it keeps the free smooth block deformation of per-image polynomials (which
+            only GCPs pin down) to the axes that carry jitter. ``result.orders`` gives the
+            largest order (``attitude_order``) and the per-axis orders
+            (``attitude_orders_rpy``).
         ccd_segments: CCD segments of each sensor's additional parameters: "auto" (the EGSM
             camera's segments; a single-segment camera, e.g. recovered from RPCs, gets its
             joints detected from the residuals of a first adjustment, :mod:`.ccd`), a count
@@ -296,7 +293,7 @@ def adjust_block(
     if unknown:
         raise InputError(f"adjust_block: unknown sigma(s) {unknown}; known: "
                          f"{sorted(DEFAULT_SIGMAS)}.")
-    blk = _as_block(block).validated()
+    blk = as_block(block).validated()
     for m in blk.messages:
         fb.info(m)
     # -- points and roles ----------------------------------------------------------------------
@@ -541,7 +538,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     from . import jitter as jt
 
     t = time.perf_counter()
-    models = _egsm_models(blk)
+    models = egsm_models(blk)
     timings["models"] = time.perf_counter() - t
     ids = list(models)
     messages: list[str] = []
@@ -565,11 +562,20 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     step = 1 if use_jit else 2
     po = {i: int((0 if use_jit else 1) if orbit_order is None else orbit_order) for i in ids}
     adaptive = attitude_order is None
-    if isinstance(attitude_order, dict):
-        ao = {i: int(attitude_order.get(i, 2)) for i in ids}
-    else:
-        ao = {i: int((0 if use_jit else 2) if attitude_order is None else attitude_order)
-              for i in ids}
+    # per image and axis (roll, pitch, yaw): the problem carries the largest order, the
+    # coefficients above an axis's own order are pinned to zero (see build)
+    ax: dict[str, list[int]] = {}
+    for i in ids:
+        spec = attitude_order.get(i, 2) if isinstance(attitude_order, dict) else (
+            (0 if use_jit else 2) if attitude_order is None else attitude_order)
+        if isinstance(spec, (int, np.integer)):
+            ax[i] = [int(spec)] * 3
+        elif len(spec) == 3 and all(int(v) >= 0 for v in spec):
+            ax[i] = [int(v) for v in spec]
+        else:
+            raise InputError(f"attitude_order for {i}: {spec!r}; give an order >= 0 or "
+                             "(roll, pitch, yaw) orders.")
+    ao = {i: max(ax[i]) for i in ids}
     # -- CCD segments ---------------------------------------------------------------------------
     ccd_nodes: dict[str, list[float]] = {}
     ap_off: set[str] = set()
@@ -598,6 +604,11 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
                         jitter=jspec)
         p.bind(obs_point)
         p.set_weights(sigma_ref)
+        for iid in ids:  # axis orders below the image's order: pin the higher coefficients
+            im = p.imgs[iid]
+            for a in range(3):
+                for k in range(ax[iid][a] + 1, im.att_order + 1):
+                    p.prior_w[im.off_att + 3 * k + a] = 1e12
         for sname in ap_off:  # no AP: pin them with a very strong prior
             k0 = p.off_ap[sname]
             n_ap = len(p.cameras[sname].segments) * 2 * (p.ap_order + 1)
@@ -695,20 +706,25 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
                        fbk=fb.scaled(40 + 55 * rnd / rounds, 40 + 55 * (rnd + 1) / rounds))
             prob = p
         first_is_final = False
-        if not adaptive:
+        if not adaptive or rnd == rounds - 1:  # no raise without a solve with the new orders
             break
         raised = []
         used = ~sres.rejected
         for iid in ids:
             m = (blk.obs_image == iid) & used
-            idx = st.systematic_index(blk.obs_line[m], sres.residuals[m], 0.0,
-                                      float(models[iid].height), sres.sigma0)
-            if idx > 1.5 and ao[iid] < max_attitude_order:
-                ao[iid] = min(ao[iid] + step, max_attitude_order)
-                raised.append(f"{iid}->{ao[iid]} (chi2/dof {idx:.1f})")
+            idx = st.axis_systematic_index(
+                blk.obs_line[m], blk.obs_sample[m], sres.residuals[m],
+                float(models[iid].height), float(models[iid].width), sres.sigma0)
+            up = [a for a in range(3) if idx[a] > 1.5 and ax[iid][a] < max_attitude_order]
+            for a in up:
+                ax[iid][a] = min(ax[iid][a] + step, max_attitude_order)
+            ao[iid] = max(ax[iid])
+            if up:
+                raised.append(f"{iid}->{'/'.join(map(str, ax[iid]))} (chi2/dof "
+                              + "/".join(f"{v:.1f}" for v in idx) + ")")
         if not raised:
             break
-        messages.append(f"attitude orders raised: {', '.join(raised)}")
+        messages.append("attitude orders (roll/pitch/yaw) raised: " + ", ".join(raised))
     timings["orders"] = time.perf_counter() - t
     # -- CCD joints from the residuals (single-segment cameras, e.g. recovered from RPCs) ------
     t = time.perf_counter()
@@ -723,19 +739,33 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
             cam = prob.cameras[sname]
             m = used & np.isin(blk.obs_image, [i for i in ids if sensors[i] == sname])
             _, stats = ccdmod.detect_joints(blk.obs_sample[m], sres.residuals[m],
-                                            float(cam.width))
+                                            float(cam.width), threshold=20.0)
             old = ccd_nodes.get(sname, [])
             new = [(j, c) for j, c in stats if all(abs(j - o) > 1.0 for o in old)]
             if not new:
                 pending.remove(sname)
                 continue
             j, c = max(new, key=lambda jc: jc[1])
-            ccd_nodes[sname] = sorted(old + [j])
+            nodes = sorted(old + [j])
             added.append(f"{sname} {j:.0f} px (chi2 {c:.0f})")
+            # identical butted chips: the rest of an equal layout through the joints found
+            # are a-priori positions, each confirmed by its own step test
+            # (the layout with the most confirmed joints; the fewest segments on a tie)
+            best: tuple[int, list[tuple[float, float]]] = (0, [])
+            for lay in ccdmod.equal_layouts(nodes, float(cam.width)):
+                rest = [p_ for p_ in lay if all(abs(p_ - o) > 8.0 for o in nodes)]
+                conf = ccdmod.confirm_joints(blk.obs_sample[m], sres.residuals[m], rest,
+                                             float(cam.width))
+                if len(conf) > len(best[1]):
+                    best = (len(lay) + 1, conf)
+            nodes = sorted(nodes + [jc[0] for jc in best[1]])
+            added.extend(f"{sname} {jc[0]:.0f} px (equal {best[0]}-chip layout, chi2 "
+                         f"{jc[1]:.0f})" for jc in best[1])
+            ccd_nodes[sname] = nodes
         if not added:
             break
         messages.append("CCD joint(s) detected from the residuals: " + ", ".join(added))
-        p2 = build(ao, given)
+        p2 = build(ao, jspec if use_jit else None)
         sres = run(p2, sres.X, (prob, sres), use_vce=bool(vce))
         prob = p2
     for sname in detect:
@@ -744,6 +774,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     timings["ccd_detection"] = time.perf_counter() - t
     sres.iterations = n_it[0]
     orders = {i: {"position_order": po[i], "attitude_order": ao[i],
+                  "attitude_orders_rpy": list(ax[i]),
                   "ccd_segments": len(prob.cameras[sensors[i]].segments)} for i in ids}
     extra: dict[str, Any] = {"messages": messages}
     if use_jit and jspec is not None:

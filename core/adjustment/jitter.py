@@ -24,12 +24,14 @@ from typing import Any
 
 import numpy as np
 
+from ..conventions import GM_EARTH, J2_EARTH, OMEGA_EARTH, WGS84_A
+
 #: Frequency search range (Hz) and the most frequencies per pass.
 F_MIN, F_MAX, MAX_TERMS = 0.05, 5.0, 3
 
 
 #: WGS84 gravitational parameter (m^3/s^2): the Kepler rate of the common pass time axis.
-GM = 3.986004418e14
+GM = GM_EARTH
 
 
 def assign_pass_times(
@@ -40,13 +42,19 @@ def assign_pass_times(
     An RPC holds no time, but the EGSM holds each image's orbit. Images whose projection
     centres lie on one trajectory (within ``max_plane_m`` of the first image's orbital plane,
     moving the same way, within ``max_gap_m`` along track) are one pass: each gets
-    ``t(l) = t0 + l dt`` = (orbit angle of ``Xs(l)`` from the pass reference, seen from the
-    Earth centre) / (Kepler mean motion at the reference radius), seconds, and a shared
-    ``pass_id``. Relative timing is what the pass-shared jitter needs (the issue: ~10 ms); the
-    along-track accuracy of recovered orbits (metres) gives ~1 ms; the absolute scale is the
-    Kepler rate (the Earth-fixed angular rate differs by a few per cent, so searched
-    frequencies are within that of the platform's in Hz). Models with a time axis (vendor
-    metadata) are left as they are. Returns the models and messages.
+    ``t(l) = t0 + l dt`` = (inertial orbit angle of ``Xs(l)`` from the pass reference, seen
+    from the Earth centre) / (Kepler mean motion at the reference radius), seconds, and a
+    shared ``pass_id``. The recovered orbits are Earth-fixed: a point at time ``t`` (from the
+    reference) is turned back by the Earth's rotation, ``Rz(OMEGA_EARTH t) Xs``, before its
+    angle is taken, and ``t`` is solved by fixed-point iteration (``OMEGA_EARTH t`` is small);
+    without that the scale is off by ~1 % on a sun-synchronous orbit (the Earth-fixed angular
+    rate differs from the inertial one), and so would be given platform frequencies in Hz.
+    Relative timing is what the pass-shared jitter needs (the issue: ~10 ms); the along-track
+    accuracy of recovered orbits (metres) gives ~1 ms. The rate is the Kepler mean motion at
+    the reference radius with the secular J2 rates of a circular orbit (~0.1 %); what is left
+    of the absolute scale comes from eccentricity (radius changes along the pass).
+    Models with a time axis (vendor metadata) are left as they are. Returns the models and
+    messages.
     """
     from ..egsm.model import EgsmModel
 
@@ -71,24 +79,49 @@ def assign_pass_times(
             groups.append([iid])
             refs.append((p, n / np.linalg.norm(n), v))
     messages = []
-    for k, (g, (p0, n0, _v0)) in enumerate(zip(groups, refs, strict=True)):
+    for k, (g, (p0, _n0, v0)) in enumerate(zip(groups, refs, strict=True)):
         if len(g) < 2:
             continue
         r0 = float(np.linalg.norm(p0))
         rate = math.sqrt(GM / r0 ** 3)  # rad/s
+        # the inertial orbit plane at the reference: v_inertial = v_ecef + omega x p, with the
+        # Earth-fixed speed s (the EGSM velocity is per line) from |v_inertial| = r0 * rate
+        u = v0 / np.linalg.norm(v0)
+        w = np.cross([0.0, 0.0, OMEGA_EARTH], p0)
+        uw = float(u @ w)
+        spd = -uw + math.sqrt(max(uw * uw - float(w @ w) + (r0 * rate) ** 2, 0.0))
+        ni = np.cross(p0, spd * u + w)
+        ni /= np.linalg.norm(ni)
+        # secular J2 rate of the argument of latitude of a circular orbit (mean motion +
+        # perigee drift; cos i = z of the inertial orbit normal)
+        k2, c2 = J2_EARTH * (WGS84_A / r0) ** 2, float(ni[2]) ** 2
+        rate *= 1.0 + 0.75 * k2 * (3.0 * c2 - 1.0) + 0.75 * k2 * (5.0 * c2 - 1.0)
         pid = f"pass{k + 1}"
         for iid in g:
             m = models[iid]
             lines = np.array([0.0, float(m.height)])
-            pts = m.position(lines)
-            ang = np.arctan2(np.cross(p0, pts) @ n0, pts @ p0)
-            t0 = float(ang[0] / rate)
-            dt = float((ang[1] - ang[0]) / rate / m.height)
+            t = _inertial_times(p0, m.position(lines), ni, rate)
+            t0 = float(t[0])
+            dt = float((t[1] - t[0]) / m.height)
             out[iid] = m.with_corrections(t0=t0, dt=dt, pass_id=m.pass_id or pid)
         messages.append(
             f"common time axis from the recovered orbits for pass {pid}: {', '.join(g)} "
             f"(line periods {', '.join(f'{out[i].dt * 1e3:.4f}' for i in g)} ms)")
     return out, messages
+
+
+def _inertial_times(p0: np.ndarray, pts: np.ndarray, n_i: np.ndarray, rate: float,
+                    n_iter: int = 6) -> np.ndarray:
+    """Times (s, from the reference ``p0`` at t = 0) of Earth-fixed orbit points ``pts`` (n, 3)
+    on a circular orbit of mean motion ``rate`` (rad/s) in the inertial plane of normal ``n_i``:
+    ``t = angle(p0, Rz(OMEGA_EARTH t) pts) / rate``, fixed-point iteration."""
+    t = np.zeros(pts.shape[0])
+    for _ in range(n_iter):
+        c, s = np.cos(OMEGA_EARTH * t), np.sin(OMEGA_EARTH * t)
+        q = np.stack([c * pts[:, 0] - s * pts[:, 1], s * pts[:, 0] + c * pts[:, 1], pts[:, 2]],
+                     axis=1)
+        t = np.arctan2(np.cross(p0, q) @ n_i, q @ p0) / rate
+    return t
 
 
 def pass_groups(models: dict[str, Any]) -> dict[str, list[str]]:

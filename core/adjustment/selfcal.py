@@ -154,9 +154,11 @@ class EgsmProblem:
     ) -> None:
         self._obs = (np.asarray(obs_image), np.asarray(obs_sample, float),
                      np.asarray(obs_line, float))
-        self._args = (models, sensors, dict(pos_order=pos_order, att_order=att_order,
-                                            ccd_nodes=ccd_nodes, sigmas=sigmas, jitter=jitter,
-                                            ap_order=ap_order))
+        # copies: the caller may change its dicts later (subset() must rebuild this layout)
+        self._args = (dict(models), dict(sensors), dict(
+            pos_order=dict(pos_order), att_order=dict(att_order),
+            ccd_nodes=None if ccd_nodes is None else {k: list(v) for k, v in ccd_nodes.items()},
+            sigmas=sigmas, jitter=jitter, ap_order=ap_order))
         self.sig = {**DEFAULT_SIGMAS, **(sigmas or {})}
         self.sp = float(self.sig["position_m"])
         self.sa = math.radians(float(self.sig["attitude_deg"]))

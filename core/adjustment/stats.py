@@ -78,3 +78,33 @@ def systematic_index(
         chi += float(np.sum(cnt[ok] * mean[ok] ** 2)) / max(sigma, 1e-12) ** 2
         dof += int(ok.sum())
     return chi / max(dof, 1)
+
+
+def axis_systematic_index(
+    line: np.ndarray, sample: np.ndarray, res: np.ndarray, height: float, width: float,
+    sigma: float, n_bins: int = 12,
+) -> tuple[float, float, float]:
+    """Systematic error left along the flight line, per attitude axis (roll, pitch, yaw).
+
+    Chi-square per degree of freedom of bin means along the line (1 = only noise) of: the
+    sample residual (a roll deflection moves the image across the track), the line residual
+    (pitch: along the track) and the line residual weighted by the normalised CCD position
+    ``q = (2 s - width) / width`` (yaw turns the scan line about its centre, so its image
+    effect grows with ``q``; the weighted mean of ``q r`` is normalised by ``mean(q^2)``).
+    These drive the per-axis adaptive attitude orders (seed Section V-D: orders raised while
+    the residuals show systematic error)."""
+    r = np.asarray(res, float).reshape(-1, 2)
+    s2 = max(float(sigma), 1e-12) ** 2
+    q = (2.0 * np.asarray(sample, float) - width) / max(width, 1.0)
+    out = []
+    for v, scale in ((r[:, 0], 1.0), (r[:, 1], 1.0), (q * r[:, 1], None)):
+        _, mean, cnt = binned_means(line, v, 0.0, height, n_bins)
+        if scale is None:  # var(q r) = sigma^2 mean(q^2) per bin
+            _, q2, _ = binned_means(line, q * q, 0.0, height, n_bins)
+            scale = q2
+        ok = cnt > 3
+        sc = np.asarray(scale, float) * np.ones(n_bins)
+        ok &= sc > 1e-6
+        chi = float(np.sum(cnt[ok] * mean[ok] ** 2 / sc[ok])) / s2
+        out.append(chi / max(int(ok.sum()), 1))
+    return out[0], out[1], out[2]

@@ -37,14 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from ..conventions import WGS84_A, WGS84_E2
+from ..conventions import GM_EARTH, J2_EARTH, OMEGA_EARTH, WGS84_A, WGS84_E2
 
-#: Earth rotation rate (IERS / WGS84), rad/s.
-OMEGA_EARTH = 7.2921150e-5
-#: WGS84 gravitational constant GM, m^3/s^2.
-GM_EARTH = 3.986004418e14
-#: Second zonal harmonic of the Earth's gravity field (EGM2008 / WGS84, unnormalised).
-J2_EARTH = 1.08262668e-3
 #: Mean motion of the Sun (one tropical year), rad/s: the RAAN rate of a sun-synchronous orbit.
 SUN_SYNC_RATE = 2.0 * math.pi / (365.2422 * 86400.0)
 

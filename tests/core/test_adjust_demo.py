@@ -57,3 +57,33 @@ def test_egsm_beats_rfm_affine(demo):
     r2 = adjust_block(exact, "rfm-affine", dem=True)
     for comp in ("XY", "Z"):
         assert e2.check_stats[comp]["rmse"] < 0.9 * r2.check_stats[comp]["rmse"], comp
+
+
+def test_per_image_paper_model_beats_rfm_affine(demo):
+    """The paper's per-image model (no pass-shared term; per-axis adaptive attitude orders):
+    sigma0 at the simulated noise, better than RFM affine at the check points in XY and Z with
+    their noise-free observations (the models' own ground error; with the 20 noisy check
+    observations the intersection noise, ~0.6 m, is the same lottery for both models), and the
+    adaptive orders follow the simulated jitter (1 px roll at 0.6 Hz, 0.3 px pitch at 0.2 Hz)."""
+    sim, blk, exact = demo
+    pi = adjust_block(exact, "egsm", dem=True, pass_shared=False)
+    rf = adjust_block(exact, "rfm-affine", dem=True)
+    assert not pi.jitter
+    assert abs(pi.sigma0 - 0.3) / 0.3 < 0.05, pi.sigma0
+    for comp in ("XY", "Z"):
+        assert pi.check_stats[comp]["rmse"] < rf.check_stats[comp]["rmse"], comp
+    rpy = np.array([o["attitude_orders_rpy"] for o in pi.orders.values()])
+    assert np.all(rpy[:, 0] > rpy[:, 1]) and np.all(rpy[:, 0] >= 4), rpy
+    assert sim.truth_rms(pi.models) < 0.4 * sim.truth_rms(rf.models)
+
+
+def test_per_image_beats_rfm_affine_on_many_noisy_check_points():
+    """The same comparison with noisy check observations, over 200 check points (20 GCPs) so
+    that the check-point noise averages out."""
+    sim = simulate_block("zy3", None, seed=1, noise_px=0.3, outlier_fraction=0.01, n_tie=4000,
+                         n_check=200)
+    pi = adjust_block(sim, "egsm", dem=True, pass_shared=False)
+    rf = adjust_block(sim, "rfm-affine", dem=True)
+    assert pi.check_stats["XY"]["n"] == 200
+    for comp in ("XY", "Z"):
+        assert pi.check_stats[comp]["rmse"] < rf.check_stats[comp]["rmse"], comp

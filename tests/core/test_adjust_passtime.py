@@ -31,14 +31,16 @@ def test_passes_and_relative_timing(block):
         nref = block.nominal_model(ref)
         for i in ids:
             m, n = out[i], block.nominal_model(i)
-            # one time scale for the pass (Kepler rate; within a few % of the Earth-fixed one)
+            # the time scale itself: the inertial orbit angle (Earth rotation turned back) over
+            # the J2 secular rate; the Earth-fixed angle over the Kepler rate was ~0.9 % off,
+            # and so would be given platform frequencies (Hz)
             scale = m.dt / n.dt
-            assert 0.95 < scale < 1.05
-            # relative timing of the cameras (what the shared jitter needs: ~10 ms, the issue)
+            assert abs(scale - 1.0) < 2e-4, scale
+            # relative timing of the cameras, in the true seconds (the issue: ~10 ms)
             lines = np.array([0.0, 0.5 * n.height, float(n.height)])
             d_est = m.line_time(lines) - out[ref].line_time(np.zeros(1))
-            d_true = (n.line_time(lines) - nref.line_time(np.zeros(1))) * scale
-            assert np.max(np.abs(d_est - d_true)) < 0.01
+            d_true = n.line_time(lines) - nref.line_time(np.zeros(1))
+            assert np.max(np.abs(d_est - d_true)) < 0.005
 
 
 def test_models_with_time_are_kept(block):
@@ -47,3 +49,24 @@ def test_models_with_time_are_kept(block):
     models = {i: from_pushbroom(block.nominal_model(i)) for i in block.image_ids[:3]}
     out, msgs = assign_pass_times(models)
     assert msgs == [] and all(out[i] is models[i] for i in models)
+
+
+def test_given_platform_frequencies_on_rpc_recovered_models():
+    """The vendor-RPC path (EGSM recovered from each RPC, time axis from the orbits) with the
+    platform's jitter frequencies in Hz reaches the accuracy of the same adjustment on the
+    simulator's own nominal models (which carry the true line times): the time axis is in
+    seconds, not just up to a scale."""
+    from dataclasses import replace
+
+    from egsm.core.adjustment import Block, adjust_block
+
+    sim = simulate_block("zy3", None, seed=1, noise_px=0.3, n_tie=2500)
+    blk = Block.from_simulated(sim)
+    rpc_only = replace(blk, images=[replace(im, model=None) for im in blk.images])
+    # both with the cameras' CCD segment counts (the simulator's true layout)
+    ccd = {im.sensor: len(sim.true_model(im.image_id).camera.segments) for im in blk.images}
+    kw = dict(dem=True, jitter_frequencies=[0.6, 0.2], attitude_order=0, orbit_order=0,
+              ccd_segments=ccd)
+    e_rpc = sim.truth_rms(adjust_block(rpc_only, "egsm", **kw).models)
+    e_nom = sim.truth_rms(adjust_block(blk, "egsm", **kw).models)
+    assert e_rpc < 1.1 * e_nom + 0.01, (e_rpc, e_nom)
