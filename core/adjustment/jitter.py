@@ -134,13 +134,26 @@ def pass_groups(models: dict[str, Any]) -> dict[str, list[str]]:
 
 
 def _periodogram(t: np.ndarray, y: np.ndarray, freqs: np.ndarray) -> np.ndarray:
+    """Normalised Lomb-Scargle power of ``y(t)`` at ``freqs`` (Hz), computed on bin means of
+    width ``1 / (8 max(freqs))`` s (the cost is O(points x frequencies): tens of thousands of
+    observations become a few hundred bins; the bin average attenuates the highest frequency
+    by sinc(1/8) ~ 2.6 %, and the power only ranks candidate peaks for the cost search)."""
     from scipy.signal import lombscargle
 
-    ok = np.isfinite(y)
-    t, y = t[ok], y[ok] - np.mean(y[ok])
+    ok = np.isfinite(y) & np.isfinite(t)
+    t, y = t[ok], y[ok] - np.mean(y[ok]) if np.any(ok) else y[ok]
     if t.size < 10:
         return np.zeros(freqs.size)
-    return lombscargle(t, y, 2 * math.pi * freqs, precenter=False, normalize=True)
+    w = 1.0 / (8.0 * float(np.max(freqs)))
+    key = np.floor((t - t.min()) / w).astype(np.int64)
+    uk, inv = np.unique(key, return_inverse=True)
+    if uk.size < 10:
+        return np.zeros(freqs.size)
+    cnt = np.bincount(inv)
+    tb = np.bincount(inv, weights=t) / cnt
+    yb = np.bincount(inv, weights=y) / cnt
+    return lombscargle(tb, yb - np.mean(yb), 2 * math.pi * freqs, precenter=False,
+                       normalize=True)
 
 
 def describe(prob: Any, z: np.ndarray) -> dict[str, Any]:
