@@ -100,3 +100,25 @@ def test_compare_report_side_by_side(sim, tmp_path):
     assert html.count("data:image/png;base64") >= 5
     assert any(k.startswith("rfm-affine:model:") for k in files)
     assert (tmp_path / "rfm-affine" / "residuals.csv").is_file()
+
+
+def test_pass_shared_floor_is_the_gcp_measurement_noise(sim):
+    """What is left of the pass-shared model's error (~0.1 px) is the datum: the image noise of
+    the 20 GCPs. With their image observations noise-free (everything else unchanged: tie
+    points with 0.3 px noise, DEM, the same GCP coordinates) the adjusted models come within
+    0.07 px of the true sensors, and the paper's per-image model stays above them."""
+    blk = Block.from_simulated(sim)
+    ob = sim.observations
+    key = {(p, i): k for k, (p, i) in enumerate(zip(ob.point_id, ob.image_id, strict=True))}
+    row = np.array([key[(p, i)] for p, i in zip(blk.obs_point, blk.obs_image, strict=True)])
+    ctl = np.isin(blk.obs_point, blk.pt_id[blk.pt_role == "control"])
+    s, l_ = blk.obs_sample.copy(), blk.obs_line.copy()
+    s[ctl], l_[ctl] = ob.sample_true[row[ctl]], ob.line_true[row[ctl]]
+    exact = Block(blk.images, blk.obs_point, blk.obs_image, s, l_, blk.obs_sigma, blk.pt_id,
+                  blk.pt_lon, blk.pt_lat, blk.pt_h, blk.pt_role, blk.pt_sigma_xy,
+                  blk.pt_sigma_h, dem=blk.dem)
+    shared = adjust_block(exact, "egsm", dem=True, jitter_frequencies=[0.6, 0.2])
+    noisy = adjust_block(blk, "egsm", dem=True, jitter_frequencies=[0.6, 0.2])
+    e_exact, e_noisy = truth_rms(sim, shared.models), truth_rms(sim, noisy.models)
+    assert e_exact < 0.07, e_exact
+    assert e_exact < 0.8 * e_noisy, (e_exact, e_noisy)
