@@ -29,7 +29,7 @@ from ..fileio import atomic_write_text
 from ..geodesy import ecef_to_geodetic, geodetic_to_ecef
 from . import stats as st
 from .block import Block, as_block
-from .selfcal import DEFAULT_SIGMAS, EgsmProblem, JitterSpec
+from .selfcal import DEFAULT_SIGMAS, EgsmProblem, FixedParameters, JitterSpec
 from .solver import PointPriors, enu_frames, intersect_points, solve
 
 MODELS = ("egsm", "rfm-affine")
@@ -604,15 +604,18 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
                         jitter=jspec)
         p.bind(obs_point)
         p.set_weights(sigma_ref)
-        for iid in ids:  # axis orders below the image's order: pin the higher coefficients
+        # parameters held at zero (FixedParameters): attitude coefficients above an axis's own
+        # order (per-axis orders), the additional parameters of sensors without them
+        free = np.ones(p.n_par, bool)
+        for iid in ids:
             im = p.imgs[iid]
             for a in range(3):
                 for k in range(ax[iid][a] + 1, im.att_order + 1):
-                    p.prior_w[im.off_att + 3 * k + a] = 1e12
-        for sname in ap_off:  # no AP: pin them with a very strong prior
+                    free[im.off_att + 3 * k + a] = False
+        for sname in ap_off:
             k0 = p.off_ap[sname]
-            n_ap = len(p.cameras[sname].segments) * 2 * (p.ap_order + 1)
-            p.prior_w[k0:k0 + n_ap] = 1e12
+            free[k0:k0 + len(p.cameras[sname].segments) * 2 * (p.ap_order + 1)] = False
+        p.free = free  # type: ignore[attr-defined]
         return p
 
     n_it = [0]
@@ -627,11 +630,17 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
             rej0 = prev[1].rejected & np.all(np.isfinite(prev[1].residuals), axis=1)
         vg = obs_img_idx if use_vce else None
         t_s = time.perf_counter()
-        r = solve(p, X_, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w, tie_mask=tie,
-                  max_iter=iters, z0=z0, rejected0=rej0, feedback=fbk,
-                  raise_on_failure=False, vce_groups=vg,
-                  vce_local_params=p.own_parameters() if use_vce else None,
+        fp = FixedParameters(p, p.free)
+        own = None
+        if use_vce:  # free parameters owned by each image
+            own = p.own_parameters() - np.array([
+                np.count_nonzero(~p.free[im.off_pos:im.off_att + 3 * (im.att_order + 1)])
+                for im in p.imgs.values()], float)
+        r = solve(fp, X_, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w, tie_mask=tie,
+                  max_iter=iters, z0=None if z0 is None else fp.reduce(z0), rejected0=rej0,
+                  feedback=fbk, raise_on_failure=False, vce_groups=vg, vce_local_params=own,
                   **{"robust": robust, **kw})
+        r.z = fp.expand(r.z)
         n_it[0] += r.iterations
         timings["solve"] = timings.get("solve", 0.0) + time.perf_counter() - t_s
         return r

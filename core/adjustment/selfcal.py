@@ -633,3 +633,47 @@ def _add_cheb(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     out[:a.shape[0]] += a
     out[:b.shape[0]] += b
     return out
+
+
+class FixedParameters:
+    """A problem with some of its parameters held at zero, for :func:`.solver.solve`.
+
+    The solver sees only the free parameters (``n_par`` = their count; columns of fixed ones
+    are dropped from every :class:`.solver.ImageLin` and constraint), so a fixed parameter
+    costs nothing and does not enter the normal equations: holding it by a huge prior weight
+    instead leaves an ill-conditioned system that Gauss-Newton creeps through. Used for the
+    per-axis attitude orders (coefficients above an axis's own order are fixed).
+    :meth:`expand` maps a free vector back to the full layout of ``problem``.
+    """
+
+    def __init__(self, problem: Any, free: np.ndarray) -> None:
+        self.problem = problem
+        self.free = np.asarray(free, bool)
+        self.index = np.full(self.free.size, -1)
+        self.index[self.free] = np.arange(int(self.free.sum()))
+        self.n_par = int(self.free.sum())
+        self.prior_w = np.asarray(problem.prior_w)[self.free]
+
+    def expand(self, z: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.free.size)
+        out[self.free] = z
+        return out
+
+    def reduce(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(z)[self.free]
+
+    def linearize(self, z: np.ndarray, X: np.ndarray, jac: bool = True) -> list[ImageLin]:
+        out = []
+        for li in self.problem.linearize(self.expand(z), X, jac):
+            keep = self.free[li.gidx]
+            out.append(ImageLin(li.obs, li.r, None if li.J is None else li.J[:, :, keep],
+                                li.Jx, self.index[li.gidx[keep]]))
+        return out
+
+    def constraints(self) -> list[tuple[np.ndarray, np.ndarray, float]]:
+        out = []
+        for idx, coef, w in self.problem.constraints():
+            keep = self.free[idx]
+            if np.any(keep):
+                out.append((self.index[idx[keep]], coef[keep], w))
+        return out
