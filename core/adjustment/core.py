@@ -27,10 +27,11 @@ from ..errors import ConvergenceError, InputError
 from ..feedback import Feedback, ensure_feedback
 from ..fileio import atomic_write_text
 from ..geodesy import ecef_to_geodetic, geodetic_to_ecef
+from ..intersection import intersect_points
 from . import stats as st
 from .block import Block, as_block
 from .selfcal import DEFAULT_SIGMAS, EgsmProblem, FixedParameters, JitterSpec
-from .solver import PointPriors, enu_frames, intersect_points, solve
+from .solver import PointPriors, enu_frames, solve
 
 MODELS = ("egsm", "rfm-affine")
 

@@ -26,6 +26,7 @@ combination ``dX = -k dphi`` and leaves the observable one free; likewise ``dYs`
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -36,6 +37,9 @@ from ..egsm.model import EgsmModel, PeriodicTerm
 from ..sensor.camera import Camera, CCDSegment
 from ..sensor.frames import angles_from_matrix, rotation_matrix
 from .solver import ImageLin, inv2
+
+#: Worker threads of :meth:`EgsmProblem.linearize` (per image; same result for any count).
+LIN_THREADS = max(1, min(4, os.cpu_count() or 1))
 
 #: Default a priori sigmas (paper Section V-D) and other defaults.
 DEFAULT_SIGMAS = {
@@ -340,22 +344,28 @@ class EgsmProblem:
         n = a.shape[0]
         cr, sr = np.cos(a[:, 0]), np.sin(a[:, 0])
         cp, sp = np.cos(a[:, 1]), np.sin(a[:, 1])
-        nk = np.zeros((n, 3, 3))
-        nk[:, 0, 0] = 1.0
-        nk[:, 1, 1], nk[:, 1, 2] = cr, sr
-        nk[:, 2, 0], nk[:, 2, 1], nk[:, 2, 2] = sp, -sr * cp, cr * cp
-        cross = np.cross(nk, pc[:, None, :])  # (n, 3 angles, 3)
+        # n_0 = (1, 0, 0), n_1 = (0, cr, sr), n_2 = (sp, -sr cp, cr cp); cross = n_k x pc,
+        # written out (np.cross is slow on stacks of small vectors)
+        px, py, pz = pc[:, 0], pc[:, 1], pc[:, 2]
+        n2x, n2y, n2z = sp, -sr * cp, cr * cp
+        cross = np.empty((n, 3, 3))  # (n, 3 angles, 3)
+        cross[:, 0, 0] = 0.0
+        cross[:, 0, 1] = -pz
+        cross[:, 0, 2] = py
+        cross[:, 1, 0] = cr * pz - sr * py
+        cross[:, 1, 1] = sr * px
+        cross[:, 1, 2] = -cr * px
+        cross[:, 2, 0] = n2y * pz - n2z * py
+        cross[:, 2, 1] = n2z * px - n2x * pz
+        cross[:, 2, 2] = n2x * py - n2y * px
         dpc = np.einsum("nk,nkj->nj", da, cross) + np.einsum("nij,nj->ni", Rs, dqv)
         return Rs, Ro, pc, dpc, cross
 
-    def _image_lin(self, im: _Img, z: np.ndarray, X: np.ndarray, jac: bool = True
-                   ) -> list[ImageLin]:
-        """Residuals (px) and analytic Jacobians of one image's observations, one
-        :class:`ImageLin` per CCD segment (the local parameters of a segment: the image's
-        position/attitude coefficients, the segment's additional parameters, the pass jitter).
-
-        ``jac=False``: residuals and point Jacobians only (``J`` is None).
-        """
+    def _image_core(self, im: _Img, z: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The part of :meth:`_image_lin` shared with :meth:`_geometry_jacobians`: residuals
+        ``r`` (n, 2) px, point Jacobians ``Jx`` (n, 2, 3), d r / d position offset ``A`` (n,
+        2, 3 orbital m), ``Dm = M^-1 d(x, y)/d pc`` (n, 2, 3), ``M^-1`` (n, 2, 2) and the
+        attitude derivatives ``cross`` (n, 3 angles, 3) of one image's observations."""
         c = im.cache
         cam = c["cam"]
         f = cam.focal_length
@@ -390,9 +400,23 @@ class EgsmProblem:
         Dm = Minv[:, :, 0, None] * D0[:, None, :] + Minv[:, :, 1, None] * D1[:, None, :]
         A = _rows_times(Dm, Rs)  # d r / d(position offset, orbital m)
         Jx = -_rows_times(A, Ro)
+        return r, Jx, A, Dm, Minv, cross
+
+    def _image_lin(self, im: _Img, z: np.ndarray, X: np.ndarray, jac: bool = True
+                   ) -> list[ImageLin]:
+        """Residuals (px) and analytic Jacobians of one image's observations, one
+        :class:`ImageLin` per CCD segment (the local parameters of a segment: the image's
+        position/attitude coefficients, the segment's additional parameters, the pass jitter).
+
+        ``jac=False``: residuals and point Jacobians only (``J`` is None).
+        """
+        c = im.cache
+        r, Jx, A, Dm, Minv, cross = self._image_core(im, z, X)
         if not jac:
             return [ImageLin(im.obs[rows], r[rows], None, Jx[rows], gidx)
                     for rows, gidx in c["groups"]]
+        n = im.s.size
+        nap = self.ap_order + 1
         Jang = -np.matmul(Dm, cross.transpose(0, 2, 1))  # (n, 2, 3 angles) px / rad
         npos, natt = 3 * (im.pos_order + 1), 3 * (im.att_order + 1)
         n_j = 0
@@ -407,14 +431,16 @@ class EgsmProblem:
         Ta = c["Ta"] + c["dTa"] * rl
         Vs = c["V"] + c["dV"] * rs
         J = np.empty((n, 2, nl))
-        J[:, :, :npos] = (Tp[:, None, :, None] * A[:, :, None, :]).reshape(
-            n, 2, npos) * self.sp
-        J[:, :, npos:npos + natt] = (Ta[:, None, :, None] * Jang[:, :, None, :]
-                                     ).reshape(n, 2, natt) * self.sa
+        # the blocks are written in place (views of J; no temporaries of the block size)
+        np.multiply(Tp[:, None, :, None], (A * self.sp)[:, :, None, :],
+                    out=J[:, :, :npos].reshape(n, 2, im.pos_order + 1, 3))
+        np.multiply(Ta[:, None, :, None], (Jang * self.sa)[:, :, None, :],
+                    out=J[:, :, npos:npos + natt].reshape(n, 2, im.att_order + 1, 3))
         k0 = npos + natt
         # AP of the observation's segment: F_x has -dx, F_y has -dy, r = -M^-1 F
-        J[:, :, k0:k0 + nap] = Minv[:, :, 0, None] * Vs[:, None, :] * self.sap
-        J[:, :, k0 + nap:k0 + 2 * nap] = Minv[:, :, 1, None] * Vs[:, None, :] * self.sap
+        Ms = Minv * self.sap
+        np.multiply(Ms[:, :, 0, None], Vs[:, None, :], out=J[:, :, k0:k0 + nap])
+        np.multiply(Ms[:, :, 1, None], Vs[:, None, :], out=J[:, :, k0 + nap:k0 + 2 * nap])
         if n_j:
             Jb = (Jang.reshape(-1, 3) @ im.M_body).reshape(n, 2, 3)[:, :, list(self.jitter.axes)]
             sc = c["sc"] + c["dsc"] * rl[:, :, None]  # (n, n_f, 2)
@@ -427,10 +453,11 @@ class EgsmProblem:
                             ) -> tuple[np.ndarray, np.ndarray]:
         """Mean d r / d position offset (2, 3) px/m and d r / d angle (2, 3) px/rad of an image
         (order-0 columns, unscaled) at its observations."""
-        lins = self._image_lin(im, z, X)
-        npos = 3 * (im.pos_order + 1)
-        J = np.concatenate([li.J for li in lins])
-        return J[:, :, :3].mean(axis=0) / self.sp, J[:, :, npos:npos + 3].mean(axis=0) / self.sa
+        # the order-0 Chebyshev basis is 1 (line derivative 0): these columns of J are A and
+        # Jang themselves, no need to assemble the whole Jacobian
+        _, _, A, Dm, _, cross = self._image_core(im, z, X)
+        Jang = -np.matmul(Dm, cross.transpose(0, 2, 1))
+        return A.mean(axis=0), Jang.mean(axis=0)
 
     def linearize(self, z: np.ndarray, X: np.ndarray, jac: bool = True) -> list[ImageLin]:
         """Per-segment residuals and Jacobians at parameters ``z`` and ECEF points ``X`` (one
@@ -442,11 +469,21 @@ class EgsmProblem:
         self._obs_point = obs_point
 
         def lin(z: np.ndarray, X: np.ndarray, jac: bool = True) -> list[ImageLin]:
-            out: list[ImageLin] = []
-            for im in self.imgs.values():
-                if im.obs.size:
-                    out.extend(self._image_lin(im, z, X[obs_point[im.obs]], jac))
-            return out
+            ims = [im for im in self.imgs.values() if im.obs.size]
+
+            def one(im: _Img) -> list[ImageLin]:
+                return self._image_lin(im, z, X[obs_point[im.obs]], jac)
+
+            # images in worker threads (numpy releases the GIL), results in image order
+            n_work = LIN_THREADS if len(ims) > 1 and obs_point.size >= 20000 else 1
+            if n_work > 1:
+                from concurrent.futures import ThreadPoolExecutor
+
+                with ThreadPoolExecutor(n_work) as ex:
+                    parts = list(ex.map(one, ims))
+            else:
+                parts = [one(im) for im in ims]
+            return [li for part in parts for li in part]
 
         self.linearize = lin  # type: ignore[method-assign]
 

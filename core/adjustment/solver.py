@@ -17,7 +17,9 @@ N_p^-1 Jx_o2^T`` (rank 2 per pair, not 3). The diagonal pairs fold into each gro
 ``J^T (w I - G_oo) J``; the other pairs are sorted by group pair (cached while the set of active
 observations does not change) and every group pair costs one BLAS product. ``S`` is dense up to
 :data:`DENSE_MAX` parameters, else scipy.sparse (CHOLMOD when scikit-sparse is installed, else
-SuperLU). Points are back-substituted, ``dX_p = N_p^-1 (b_p - N_pz dz)``.
+SuperLU in symmetric mode without pivoting), its sparsity pattern and the slot of every block
+entry computed once per layout (:class:`_SparsePattern`). Points are back-substituted, ``dX_p =
+N_p^-1 (b_p - N_pz dz)``.
 
 Iteration: Levenberg-Marquardt with the true cost (a step that raises it is undone and the
 damping raised; damping 0 while steps succeed, i.e. Gauss-Newton). Convergence: relative cost
@@ -54,7 +56,10 @@ adjustment continues, up to 6 rounds, until the factors change by less than 2%.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import threading
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -69,6 +74,58 @@ from ..geodesy import ecef_to_geodetic
 
 #: Largest parameter count solved with a dense Cholesky factorisation.
 DENSE_MAX = 3000
+
+_BLAS: list[Any] = []  # [ctypes library with openblas_{get,set}_num_threads, or None]
+
+
+def _openblas() -> Any:
+    """The already loaded OpenBLAS (its thread-count functions) or None (another BLAS, or
+    none found: then nothing is changed). Libraries are looked up with RTLD_NOLOAD: none is
+    loaded by this lookup."""
+    if not _BLAS:
+        lib = None
+        try:
+            import ctypes
+
+            mode = getattr(os, "RTLD_NOLOAD", None)
+            names = ("libopenblas.so.0", "libblas.so.3", "libopenblas.dylib")
+            for name in names if mode is not None else ():
+                try:
+                    cand = ctypes.CDLL(name, mode=mode | getattr(os, "RTLD_LAZY", 1))
+                except OSError:
+                    continue
+                if hasattr(cand, "openblas_set_num_threads") and hasattr(
+                        cand, "openblas_get_num_threads"):
+                    lib = cand
+                    break
+        except Exception:  # pragma: no cover - ctypes unavailable
+            lib = None
+        _BLAS.append(lib)
+    return _BLAS[0]
+
+
+@contextlib.contextmanager
+def _blas_single_thread() -> Any:
+    """Run the block with one OpenBLAS thread (restored after): the reduced system is many
+    small products (tens of columns) where OpenBLAS' threads cost more than they give
+    (measured: 36 images x 40k ties, 2 cores, 15% slower with 2 threads, twice the CPU)."""
+    try:  # threadpoolctl knows every BLAS build (optional)
+        from threadpoolctl import threadpool_limits  # type: ignore[import-not-found]
+    except ImportError:
+        threadpool_limits = None
+    if threadpool_limits is not None:
+        with threadpool_limits(limits=1, user_api="blas"):
+            yield
+        return
+    lib = _openblas()
+    old = lib.openblas_get_num_threads() if lib is not None else 1
+    if old > 1:
+        lib.openblas_set_num_threads(1)
+    try:
+        yield
+    finally:
+        if old > 1:
+            lib.openblas_set_num_threads(old)
 
 
 @dataclass
@@ -203,50 +260,134 @@ def _pairs(pt: np.ndarray, n_pts: int) -> tuple[np.ndarray, np.ndarray]:
     return o1, o2
 
 
-class _Accum:
-    """Dense or sparse accumulation of the reduced normal matrix."""
+def _runs(g: np.ndarray) -> list[tuple[int, int, int]]:
+    """Contiguous runs of an index vector: (first, end, offset in ``g``)."""
+    cut = np.flatnonzero(np.diff(g) != 1) + 1
+    starts = np.r_[0, cut].astype(int)
+    ends = np.r_[cut, g.size].astype(int)
+    return [(int(g[a]), int(g[e - 1]) + 1, int(a)) for a, e in zip(starts, ends, strict=True)]
 
-    def __init__(self, n: int) -> None:
+
+class _SparsePattern:
+    """CSC sparsity pattern of a sparse reduced matrix and the data slot of every value of
+    its dense blocks, in the order :func:`_build_system` adds them: the prior diagonal, the
+    constraint entries (``cons_rows``/``cons_cols``, COO order of ``C^T W C``), each group's own
+    block (``gidx`` x ``gidx``; None = no parameters), then each group pair's block ``B`` at
+    (gidx_a, gidx_b) and ``B^T`` at (gidx_b, gidx_a) (row-major order of ``B``).
+
+    The structure is the union of the blocks, found as the sparse boolean product ``G (I + P +
+    P^T) G^T`` (``G`` parameter x group incidence, ``P`` group pairs): no array as long as all
+    block entries together (which repeat each matrix entry ~5 times) is ever built, except
+    the int32 slots themselves."""
+
+    def __init__(self, n: int, gidx: list[np.ndarray | None], ga: np.ndarray, gb: np.ndarray,
+                 cons_rows: np.ndarray, cons_cols: np.ndarray) -> None:
+        m = len(gidx)
+        own = [k for k, g in enumerate(gidx) if g is not None]
+        G = sp.csr_matrix((np.ones(sum(gidx[k].size for k in own)),  # type: ignore[union-attr]
+                           (np.concatenate([gidx[k] for k in own]) if own else np.zeros(0, int),
+                            np.concatenate([np.full(gidx[k].size, k)  # type: ignore[union-attr]
+                                            for k in own]) if own else np.zeros(0, int))),
+                          shape=(n, m))
+        Q = sp.csr_matrix((np.ones(len(own) + 2 * ga.size),
+                           (np.r_[own, ga, gb].astype(int), np.r_[own, gb, ga].astype(int))),
+                          shape=(m, m))
+        idx = np.arange(n)
+        struct = (G @ Q @ G.T + sp.csr_matrix((np.ones(n), (idx, idx)), shape=(n, n))
+                  + sp.csr_matrix((np.ones(cons_rows.size), (cons_rows, cons_cols)),
+                                  shape=(n, n))).tocsc()
+        struct.sum_duplicates()
+        struct.sort_indices()
+        self.indices = struct.indices.astype(np.int32)
+        self.indptr = struct.indptr.astype(np.int32)
+        cols = np.repeat(np.arange(n, dtype=np.int64), np.diff(struct.indptr))
+        self._keys = cols * n + struct.indices  # sorted: CSC order is (column, row)
+        self.n = n
+        self.diag = self._slots(idx, idx)
+        self.cons = self._slots(cons_rows, cons_cols)
+        self.own = [None if g is None else self._slots(np.repeat(g, g.size), np.tile(g, g.size))
+                    for g in gidx]
+        self.pair = []
+        for a, b in zip(ga, gb, strict=True):
+            gi, gj = gidx[a], gidx[b]
+            r, c = np.repeat(gi, gj.size), np.tile(gj, gi.size)  # type: ignore[union-attr]
+            self.pair.append((self._slots(r, c), self._slots(c, r)))
+        del self._keys
+
+    def _slots(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        return np.searchsorted(self._keys, np.asarray(cols, np.int64) * self.n
+                               + np.asarray(rows, np.int64)).astype(np.int32)
+
+
+class _Accum:
+    """Dense or sparse accumulation of the reduced normal matrix (sparse: into the data array
+    of a :class:`_SparsePattern`, block by block in its order)."""
+
+    def __init__(self, n: int, pattern: _SparsePattern | None = None) -> None:
         self.n = n
         self.dense = n <= DENSE_MAX
+        self.pattern = pattern
         if self.dense:
             self.S = np.zeros((n, n))
         else:
-            self.rows: list[np.ndarray] = []
-            self.cols: list[np.ndarray] = []
-            self.vals: list[np.ndarray] = []
+            if pattern is None:
+                raise ValueError("_Accum: a sparse matrix needs its pattern")
+            self.data = np.zeros(pattern.indices.size)
 
-    def add(self, gi: np.ndarray, gj: np.ndarray, B: np.ndarray) -> None:
-        if self.dense:
+    def _dense_add(self, gi: np.ndarray, gj: np.ndarray, B: np.ndarray,
+                   ri: list[tuple[int, int, int]] | None,
+                   rj: list[tuple[int, int, int]] | None) -> None:
+        """``S[gi, gj] += B`` by slices over the contiguous runs ``ri``, ``rj`` of the index
+        vectors (:func:`_runs`; a group's columns are a few runs: its image's coefficients,
+        its segment's additional parameters), fancy indexing without them or when many."""
+        if ri is None or rj is None or len(ri) * len(rj) > 16:
             self.S[np.ix_(gi, gj)] += B
+            return
+        for a0, a1, la in ri:
+            for b0, b1, lb in rj:
+                self.S[a0:a1, b0:b1] += B[la:la + a1 - a0, lb:lb + b1 - b0]
+
+    def add_own(self, k: int, gi: np.ndarray, B: np.ndarray,
+                runs: list[tuple[int, int, int]] | None = None) -> None:
+        """Group ``k``'s own block ``B`` at (gi, gi) (``runs``: those of ``gi``)."""
+        if self.dense:
+            self._dense_add(gi, gi, B, runs, runs)
         else:
-            self.rows.append(np.repeat(gi, gj.size))
-            self.cols.append(np.tile(gj, gi.size))
-            self.vals.append(np.ravel(B))
+            self.data[self.pattern.own[k]] += np.ravel(B)  # type: ignore[union-attr]
+
+    def add_pair(self, k: int, gi: np.ndarray, gj: np.ndarray, B: np.ndarray,
+                 ri: list[tuple[int, int, int]] | None = None,
+                 rj: list[tuple[int, int, int]] | None = None) -> None:
+        """Group pair ``k``: ``B`` at (gi, gj) and ``B^T`` at (gj, gi)."""
+        if self.dense:
+            self._dense_add(gi, gj, B, ri, rj)
+            self._dense_add(gj, gi, B.T, rj, ri)
+        else:
+            fwd, bwd = self.pattern.pair[k]  # type: ignore[union-attr]
+            v = np.ravel(B)
+            self.data[fwd] += v
+            self.data[bwd] += v
 
     def add_diag(self, d: np.ndarray) -> None:
-        idx = np.arange(self.n)
         if self.dense:
+            idx = np.arange(self.n)
             self.S[idx, idx] += d
         else:
-            self.rows.append(idx)
-            self.cols.append(idx)
-            self.vals.append(np.asarray(d, float))
+            self.data[self.pattern.diag] += np.asarray(d, float)  # type: ignore[union-attr]
 
     def add_sparse(self, A: sp.spmatrix) -> None:
+        """``A`` (the constraints' ``C^T W C``, the pattern's COO order)."""
         A = A.tocoo()
         if self.dense:
             np.add.at(self.S, (A.row, A.col), A.data)
         else:
-            self.rows.append(A.row)
-            self.cols.append(A.col)
-            self.vals.append(A.data)
+            np.add.at(self.data, self.pattern.cons, A.data)  # type: ignore[union-attr]
 
     def matrix(self) -> Any:
         if self.dense:
             return self.S
-        return sp.csc_matrix((np.concatenate(self.vals), (np.concatenate(self.rows),
-                                                          np.concatenate(self.cols))),
+        pat = self.pattern
+        return sp.csc_matrix((self.data, pat.indices, pat.indptr),  # type: ignore[union-attr]
                              shape=(self.n, self.n))
 
 
@@ -258,7 +399,12 @@ def _factor(S: Any, damping: float) -> Any:
         A[np.diag_indices_from(A)] += damping * d + 1e-12 * max(float(d.max()), 1.0)
         try:
             cf = sla.cho_factor(A, lower=False, check_finite=False)
-            return lambda b: sla.cho_solve(cf, b, check_finite=False)
+
+            def chol_solve(b: np.ndarray) -> np.ndarray:
+                return sla.cho_solve(cf, b, check_finite=False)
+
+            chol_solve.chol = cf  # type: ignore[attr-defined]  # reused by _prior_share
+            return chol_solve
         except np.linalg.LinAlgError:
             return lambda b: sla.lstsq(A, b)[0]
     d = S.diagonal()
@@ -268,6 +414,18 @@ def _factor(S: Any, damping: float) -> Any:
 
         return cholesky(A)
     except ImportError:
+        pass
+    # S is symmetric positive definite: LU without pivoting in symmetric mode (a Cholesky in
+    # effect; partial pivoting filled L and U ~10x on the growth blocks, 5x slower); COLAMD
+    # orders 1,000-image chains 5x faster than MMD(A^T + A) for the same fill. Pivoting only
+    # if that fails.
+    try:
+        lu = spla.splu(A, permc_spec="COLAMD", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        u = lu.U.diagonal()
+        if np.all(np.isfinite(u)) and np.all(u > 0):
+            return lu.solve
+    except RuntimeError:
         pass
     lu = spla.splu(A, permc_spec="MMD_AT_PLUS_A")
     return lu.solve
@@ -284,10 +442,14 @@ class _System:
     Ninv: np.ndarray
     weak: np.ndarray
     tr_pt: np.ndarray  # (n_obs,) tr(w Jx N^-1 Jx^T): the point share of each row's redundancy
+    fac0: Any = None  # the solver of S at zero damping once made (:func:`_factor`), reused
 
 
 class _Pairs:
-    """Observation pairs of the same point sorted by group pair (cached per active set)."""
+    """Observation pairs of the same point sorted by group pair (cached per active set).
+
+    Built once over all observations (:meth:`restricted` then filters a new active set: the
+    filter keeps the order, so the result equals a fresh build on that set)."""
 
     def __init__(self, active: np.ndarray, grp: np.ndarray, obs_point: np.ndarray,
                  n_pts: int, n_groups: int) -> None:
@@ -298,31 +460,55 @@ class _Pairs:
         o1, o2 = o1[keep], o2[keep]
         key = grp[o1].astype(np.int64) * n_groups + grp[o2]
         srt = np.argsort(key, kind="stable")
-        self.o1, self.o2, key = o1[srt], o2[srt], key[srt]
+        self.grp, self.n_groups = grp.copy(), n_groups
+        self._set(o1[srt], o2[srt], key[srt], active)
+
+    def _set(self, o1: np.ndarray, o2: np.ndarray, key: np.ndarray, active: np.ndarray) -> None:
+        self.o1, self.o2, self.key = o1, o2, key
         b = np.flatnonzero(np.diff(key)) + 1
+        n_groups = self.n_groups
         self.starts = np.r_[0, b].astype(int)
         self.ends = np.r_[b, key.size].astype(int)
         self.ga = (key[self.starts] // n_groups).astype(int) if key.size else np.zeros(0, int)
         self.gb = (key[self.starts] % n_groups).astype(int) if key.size else np.zeros(0, int)
         self.active = active.copy()
 
+    def restricted(self, active: np.ndarray) -> _Pairs:
+        """The pairs of the observations in ``active`` (a subset of this object's set)."""
+        keep = active[self.o1] & active[self.o2]
+        out = object.__new__(_Pairs)
+        out.grp, out.n_groups = self.grp, self.n_groups
+        out._set(self.o1[keep], self.o2[keep], self.key[keep], active)
+        return out
+
 
 def _cost_terms(problem: Any, z: np.ndarray, X: np.ndarray, res: np.ndarray, w: np.ndarray,
                 priors: PointPriors, C: sp.csr_matrix | None, wc: np.ndarray, dem: Any,
                 dem_weight: float, tie_mask: np.ndarray | None
                 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray | None]:
-    """Total cost and the pieces reused by the normal equations (E, dE, DEM residuals)."""
+    """Total cost and the pieces reused by the normal equations: ENU frames ``E`` (n, 3, 3)
+    and ``dE = E (X - target)`` (zero rows where neither a prior nor the DEM term uses them),
+    DEM height residuals."""
     ok = w > 0
     cost = float(np.sum(w[ok] * np.sum(res[ok] ** 2, axis=1)))
     cost += float(np.sum(problem.prior_w * z * z))
     if C is not None:
         cz = C @ z
         cost += float(np.sum(wc * cz * cz))
-    E = enu_frames(X)
-    dE = np.einsum("nij,nj->ni", E, X - priors.target)
+    use_dem = dem is not None and dem_weight > 0 and tie_mask is not None
+    if use_dem:  # the DEM term needs every point's up direction
+        E = enu_frames(X)
+        dE = np.einsum("nij,nj->ni", E, X - priors.target)
+    else:  # only the control points' frames are used (the other rows have weight 0)
+        pp = np.flatnonzero(np.any(priors.weight > 0, axis=1))
+        E = np.zeros((X.shape[0], 3, 3))
+        dE = np.zeros((X.shape[0], 3))
+        if pp.size:
+            E[pp] = enu_frames(X[pp])
+            dE[pp] = np.einsum("nij,nj->ni", E[pp], X[pp] - priors.target[pp])
     cost += float(np.sum(priors.weight * dE * dE))
     dem_res = None
-    if dem is not None and dem_weight > 0 and tie_mask is not None:
+    if use_dem:
         lon, lat, h = ecef_to_geodetic(X[:, 0], X[:, 1], X[:, 2])
         hd = np.asarray(dem.heights(np.asarray(lon), np.asarray(lat)), float)
         dem_res = np.where(tie_mask & np.isfinite(hd), np.asarray(h) - hd, 0.0)
@@ -350,20 +536,38 @@ def _ata2(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return A[:, 0, :, None] * B[:, 0, None, :] + A[:, 1, :, None] * B[:, 1, None, :]
 
 
+def _rows_times23(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` for stacks (n, 2, 3) @ (n, 3, 3) -> (n, 2, 3)."""
+    out = A[:, :, 0, None] * B[:, None, 0, :]
+    out += A[:, :, 1, None] * B[:, None, 1, :]
+    out += A[:, :, 2, None] * B[:, None, 2, :]
+    return out
+
+
 def _abt(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``A B^T`` for stacks (n, 2, 3) x (n, 2, 3) -> (n, 2, 2)."""
-    out = np.empty((A.shape[0], 2, 2))
-    for k in range(2):
-        for m in range(2):
-            out[:, k, m] = np.sum(A[:, k, :] * B[:, m, :], axis=1)
+    out = A[:, :, None, 0] * B[:, None, :, 0]
+    out += A[:, :, None, 1] * B[:, None, :, 1]
+    out += A[:, :, None, 2] * B[:, None, :, 2]
     return out
 
 
 def _point_normals(JX: np.ndarray, w: np.ndarray, psum: PointSum, E: np.ndarray,
                    priors: PointPriors, dem_res: np.ndarray | None, dem_weight: float,
-                   tie_mask: np.ndarray | None) -> np.ndarray:
-    Nxx = psum(w[:, None, None] * _ata2(JX, JX))
-    Nxx += np.einsum("nki,nk,nkj->nij", E, priors.weight, E)
+                   tie_mask: np.ndarray | None, WJx: np.ndarray | None = None) -> np.ndarray:
+    """(n_pts, 3, 3) point normal blocks: image rays, control priors, DEM heights."""
+    if WJx is None:
+        WJx = w[:, None, None] * JX
+    iu, ju = np.triu_indices(3)
+    # the 6 distinct entries of w Jx^T Jx per observation, summed per point
+    up6 = WJx[:, 0, iu] * JX[:, 0, ju] + WJx[:, 1, iu] * JX[:, 1, ju]
+    n6 = psum(up6)
+    Nxx = np.empty((n6.shape[0], 3, 3))
+    Nxx[:, iu, ju] = n6
+    Nxx[:, ju, iu] = n6
+    pp = np.flatnonzero(np.any(priors.weight > 0, axis=1))
+    if pp.size:
+        Nxx[pp] += np.einsum("nki,nk,nkj->nij", E[pp], priors.weight[pp], E[pp])
     if dem_res is not None and tie_mask is not None:
         up = E[:, 2, :]
         wd = dem_weight * tie_mask.astype(float)
@@ -376,14 +580,18 @@ def _build_system(problem: Any, lins: list[ImageLin], z: np.ndarray, X: np.ndarr
                   pairs: _Pairs, psum: PointSum, obs_point: np.ndarray, priors: PointPriors,
                   E: np.ndarray, dE: np.ndarray, dem_res: np.ndarray | None, dem_weight: float,
                   tie_mask: np.ndarray | None, C: sp.csr_matrix | None, wc: np.ndarray,
-                  pt_ok: np.ndarray, has_prior: np.ndarray) -> _System:
+                  pt_ok: np.ndarray, has_prior: np.ndarray,
+                  pattern_cache: dict[str, Any] | None = None) -> _System:
+    """The reduced normal equations at one state (module docstring). ``pattern_cache``: the
+    sparse matrix's sparsity pattern kept between calls of one solve (same problem)."""
     n_par = problem.n_par
     r0 = np.where(np.isfinite(res), res, 0.0)
     WJx = w[:, None, None] * JX
     # point blocks
-    Nxx = _point_normals(JX, w, psum, E, priors, dem_res, dem_weight, tie_mask)
+    Nxx = _point_normals(JX, w, psum, E, priors, dem_res, dem_weight, tie_mask, WJx)
     bx = -psum(np.einsum("nki,nk->ni", WJx, r0))
-    bx -= np.einsum("nji,nj->ni", E, priors.weight * dE)
+    pp = np.flatnonzero(np.any(priors.weight > 0, axis=1))  # control points (priors)
+    bx[pp] -= np.einsum("nji,nj->ni", E[pp], priors.weight[pp] * dE[pp])
     if dem_res is not None and tie_mask is not None:
         bx -= (dem_weight * tie_mask.astype(float) * dem_res)[:, None] * E[:, 2, :]
     weak = ~pt_ok & ~has_prior
@@ -394,44 +602,163 @@ def _build_system(problem: Any, lins: list[ImageLin], z: np.ndarray, X: np.ndarr
     if not np.all(np.isfinite(Ninv)):
         raise ConvergenceError("block adjustment: singular point normal matrix; check for "
                                "points with nearly parallel rays.")
-    Ninv_o = Ninv[obs_point]
-    H = np.matmul(WJx, Ninv_o)  # w Jx N^-1 (n_obs, 2, 3)
+    H = _rows_times23(WJx, Ninv[obs_point])  # w Jx N^-1 (n_obs, 2, 3)
     Goo = _abt(H, WJx)  # w^2 Jx N^-1 Jx^T
-    tr_pt = np.where(w > 0, np.einsum("nkk->n", Goo) / np.where(w > 0, w, 1.0), 0.0)
+    tr_pt = np.where(w > 0, (Goo[:, 0, 0] + Goo[:, 1, 1]) / np.where(w > 0, w, 1.0), 0.0)
     u_pt = np.einsum("nij,nj->ni", Ninv, bx)
     # c_o = w r + w Jx u_p: the reduced right-hand side is -J^T c
     c_o = w[:, None] * r0 + np.einsum("nki,ni->nk", WJx, u_pt[obs_point])
-    Q = w[:, None, None] * np.eye(2)[None] - Goo
-    acc = _Accum(n_par)
-    acc.add_diag(problem.prior_w.astype(float))
+    Q = Goo
+    Q *= -1.0
+    Q[:, 0, 0] += w
+    Q[:, 1, 1] += w  # w I - G_oo
     bz = -problem.prior_w * z
+    CtWC = None
     if C is not None:
         CtW = C.T.multiply(wc[None, :]).tocsr()
-        acc.add_sparse(CtW @ C)
+        CtWC = (CtW @ C).tocoo()
         bz = bz - CtW @ (C @ z)
+    pat = None
+    if n_par > DENSE_MAX:
+        # the block sequence (own blocks of the groups with parameters, then one per group
+        # pair) fixes the sparse pattern: made once per layout (cached by the caller)
+        sig = (n_par, tuple(li.gidx.size if li.J is not None else -1 for li in lins),
+               pairs.ga.tobytes(), pairs.gb.tobytes(),
+               None if CtWC is None else (CtWC.row.tobytes(), CtWC.col.tobytes()))
+        cache = pattern_cache if pattern_cache is not None else {}
+        if cache.get("sig") != sig:
+            empty = np.zeros(0, int)
+            cache["pattern"] = _SparsePattern(
+                n_par, [li.gidx if li.J is not None else None for li in lins], pairs.ga,
+                pairs.gb, empty if CtWC is None else CtWC.row,
+                empty if CtWC is None else CtWC.col)
+            cache["sig"] = sig
+        pat = cache["pattern"]
+    acc = _Accum(n_par, pat)
+    acc.add_diag(problem.prior_w.astype(float))
+    if CtWC is not None:
+        acc.add_sparse(CtWC)
     b = bz.copy()
-    for li in lins:
-        if li.J is None:
-            continue
-        o = li.obs
-        nl = li.J.shape[2]
-        Jf = li.J.reshape(-1, nl)
-        QJ = np.matmul(Q[o], li.J).reshape(-1, nl)
-        acc.add(li.gidx, li.gidx, Jf.T @ QJ)
-        b[li.gidx] -= Jf.T @ c_o[o].ravel()
-        bz[li.gidx] -= Jf.T @ (w[o][:, None] * r0[o]).ravel()
+    wr = w[:, None] * r0
+    with _blas_single_thread():
+        _add_blocks(acc, lins, pairs, Q, c_o, wr, H, WJx, pos, b, bz)
+    S = acc.matrix()
+    return _System(S, b, bz, bx, Ninv, weak, tr_pt)
+
+
+#: Worker threads of :func:`_add_blocks` (numpy and BLAS release the GIL; results are
+#: applied in a fixed order, so they do not depend on the thread count).
+BLOCK_THREADS = max(1, min(4, os.cpu_count() or 1))
+#: Fewest observation rows for which :func:`_add_blocks` uses the worker threads.
+BLOCK_THREADS_MIN_OBS = 20000
+
+
+def _add_blocks(acc: _Accum, lins: list[ImageLin], pairs: _Pairs, Q: np.ndarray,
+                c_o: np.ndarray, wr: np.ndarray, H: np.ndarray, WJx: np.ndarray,
+                pos: np.ndarray, b: np.ndarray, bz: np.ndarray) -> None:
+    """The groups' own blocks ``J^T (w I - G_oo) J`` and right-hand sides (``b``, ``bz`` in
+    place), then the group pairs' blocks (module docstring).
+
+    The blocks are computed in chunks by :data:`BLOCK_THREADS` worker threads and added by
+    this thread in their order (the same sums whatever the thread count). Per-group and
+    per-pair temporaries live in per-thread work buffers (fresh arrays of this size cost ~3x
+    more than the arithmetic on them)."""
+    own = [k for k, li in enumerate(lins) if li.J is not None]
+    if not own:
+        return
+    nl_max = max(lins[k].J.shape[2] for k in own)  # type: ignore[union-attr]
+    n_max = max(lins[k].obs.size for k in own)
+    if pairs.o1.size:
+        n_max = max(n_max, int(np.max(pairs.ends - pairs.starts)))
+    size = 2 * n_max * nl_max
+    local = threading.local()
+
+    def buffers() -> list[np.ndarray]:
+        if getattr(local, "wk", None) is None:
+            local.wk = [np.empty(size) for _ in range(4)]
+        return local.wk
+
+    def mul22(A: np.ndarray, B: np.ndarray, wk: list[np.ndarray]) -> np.ndarray:
+        """``A @ B`` for (n, 2, 2) @ (n, 2, k) into the work buffers 1, 2."""
+        n, k = B.shape[0], B.shape[2]
+        out = wk[1][:2 * n * k].reshape(n, 2, k)
+        tmp = wk[2][:2 * n * k].reshape(n, 2, k)
+        np.multiply(A[:, :, 0, None], B[:, None, 0, :], out=out)
+        np.multiply(A[:, :, 1, None], B[:, None, 1, :], out=tmp)
+        out += tmp
+        return out
+
+    def own_blocks(ks: list[int]) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+        wk = buffers()
+        out = []
+        for k in ks:
+            li = lins[k]
+            o = li.obs
+            nl = li.J.shape[2]  # type: ignore[union-attr]
+            Jf = li.J.reshape(-1, nl)  # type: ignore[union-attr]
+            QJ = mul22(Q[o], li.J, wk).reshape(-1, nl)
+            out.append((k, Jf.T @ QJ, Jf.T @ c_o[o].ravel(), Jf.T @ wr[o].ravel()))
+        return out
+
+    G = p1 = p2 = None
     if pairs.o1.size:
         G = _abt(H[pairs.o1], WJx[pairs.o2])  # (P, 2, 2)
-        for s0, s1, a, bb in zip(pairs.starts, pairs.ends, pairs.ga, pairs.gb, strict=True):
-            la, lb = lins[a], lins[bb]
-            A1 = la.J[pos[pairs.o1[s0:s1]]]  # type: ignore[index]
-            J2 = lb.J[pos[pairs.o2[s0:s1]]]  # type: ignore[index]
-            Gp = G[s0:s1]
-            C2 = np.matmul(Gp, J2)
-            B = A1.reshape(-1, A1.shape[2]).T @ C2.reshape(-1, C2.shape[2])
-            acc.add(la.gidx, lb.gidx, -B)
-            acc.add(lb.gidx, la.gidx, -B.T)
-    return _System(acc.matrix(), b, bz, bx, Ninv, weak, tr_pt)
+        p1, p2 = pos[pairs.o1], pos[pairs.o2]
+
+    def pair_blocks(ks: list[int]) -> list[tuple[int, np.ndarray]]:
+        wk = buffers()
+        out = []
+        for k in ks:
+            s0, s1 = int(pairs.starts[k]), int(pairs.ends[k])
+            la, lb = lins[pairs.ga[k]], lins[pairs.gb[k]]
+            m, nla, nlb = s1 - s0, la.J.shape[2], lb.J.shape[2]  # type: ignore[union-attr]
+            A1 = wk[0][:2 * m * nla].reshape(m, 2, nla)
+            np.take(la.J, p1[s0:s1], axis=0, out=A1)  # type: ignore[index]
+            J2 = wk[3][:2 * m * nlb].reshape(m, 2, nlb)
+            np.take(lb.J, p2[s0:s1], axis=0, out=J2)  # type: ignore[index]
+            C2 = mul22(G[s0:s1], J2, wk)  # type: ignore[index]
+            out.append((k, A1.reshape(-1, nla).T @ C2.reshape(-1, nlb)))
+        return out
+
+    def chunks(ks: list[int], n_chunk: int) -> list[list[int]]:
+        return [ks[i:i + n_chunk] for i in range(0, len(ks), n_chunk)]
+
+    runs = [_runs(li.gidx) if acc.dense else None for li in lins]
+    n_work = BLOCK_THREADS if len(Q) >= BLOCK_THREADS_MIN_OBS else 1  # small: not worth it
+    pk = list(range(pairs.starts.size)) if pairs.o1.size else []
+    own_c, pair_c = chunks(own, 8), chunks(pk, 16)
+    if n_work > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_work) as ex:
+            # windows of chunks: finished blocks wait for this thread at most one window
+            win = 16 * n_work
+            for i in range(0, len(own_c), win):
+                _apply_blocks(acc, lins, pairs, ex.map(own_blocks, own_c[i:i + win]), (),
+                              b, bz, runs)
+            for i in range(0, len(pair_c), win):
+                _apply_blocks(acc, lins, pairs, (), ex.map(pair_blocks, pair_c[i:i + win]),
+                              b, bz, runs)
+    else:
+        _apply_blocks(acc, lins, pairs, map(own_blocks, own_c), map(pair_blocks, pair_c),
+                      b, bz, runs)
+
+
+def _apply_blocks(acc: _Accum, lins: list[ImageLin], pairs: _Pairs, own_res: Any,
+                  pair_res: Any, b: np.ndarray, bz: np.ndarray,
+                  runs: list[Any]) -> None:
+    """Add the blocks of :func:`_add_blocks` in their order (``runs``: per lin, the runs
+    of its ``gidx``, for the dense matrix)."""
+    for chunk in own_res:
+        for k, blk, rb, rbz in chunk:
+            gidx = lins[k].gidx
+            acc.add_own(k, gidx, blk, runs[k])
+            b[gidx] -= rb
+            bz[gidx] -= rbz
+    for chunk in pair_res:
+        for k, B in chunk:
+            a, bb = pairs.ga[k], pairs.gb[k]
+            acc.add_pair(k, lins[a].gidx, lins[bb].gidx, -B, runs[a], runs[bb])
 
 
 def _back_substitute(lins: list[ImageLin], sysm: _System, dz: np.ndarray, WJx: np.ndarray,
@@ -523,6 +850,8 @@ def solve(
     obs_w_eff = obs_w.astype(float).copy()
     hist: list[dict[str, float]] = []
     pairs: _Pairs | None = None
+    all_pairs: _Pairs | None = None  # over every observation (filtered per active set)
+    pattern_cache: dict[str, Any] = {}  # sparse reduced matrix: its sparsity pattern
     lam = 0.0
     converged = False
     reason = f"no convergence in {max_iter} iterations"
@@ -555,11 +884,15 @@ def solve(
     while it < max_iter:
         fb.check_cancel()
         if pairs is None or not np.array_equal(pairs.active, st["active"]):
-            pairs = _Pairs(st["active"], st["grp"], obs_point, n_pts, len(st["lins"]))
+            if (all_pairs is None or all_pairs.n_groups != len(st["lins"])
+                    or not np.array_equal(all_pairs.grp, st["grp"])):
+                all_pairs = _Pairs(np.ones(n_obs, bool), st["grp"], obs_point, n_pts,
+                                   len(st["lins"]))
+            pairs = all_pairs.restricted(st["active"])
         sysm = _build_system(problem, st["lins"], z, X, st["res"], st["JX"], st["w"],
                              st["pos"], pairs, psum, obs_point, priors, st["E"], st["dE"],
                              st["dem_res"], dem_weight, tie_mask, C, wc, st["pt_ok"],
-                             has_prior)
+                             has_prior, pattern_cache)
         WJx = st["w"][:, None, None] * st["JX"]
         if predict_only:
             dz = np.asarray(_factor(sysm.S, 0.0)(sysm.b)).ravel()
@@ -571,6 +904,8 @@ def solve(
         accepted = False
         for _try in range(8):
             solve_fn = _factor(sysm.S, lam)
+            if lam == 0.0:
+                sysm.fac0 = solve_fn
             dz = np.asarray(solve_fn(sysm.b)).ravel()
             dX = _back_substitute(st["lins"], sysm, dz, WJx, psum, n_obs)
             new = evaluate(z + dz, X + dX)
@@ -656,7 +991,7 @@ def solve(
     sigma0 = math.sqrt(vtpv / red)
     suspicious = _suspicious_control(r0, w, st["dE"], priors, has_prior, obs_point, red_o,
                                      dof_o, active, gcp_obs, sigma0 ** 2)
-    E = st["E"]
+    E = enu_frames(X)  # every point's frame (st["E"] may hold the control points' only)
     Nxx = _point_normals(st["JX"], w, psum, E, priors, st["dem_res"], dem_weight, tie_mask)
     Nxx[~pt_ok] += np.eye(3)
     cov_ecef = inv3(Nxx + 1e-12 * np.eye(3)) * sigma0 ** 2
@@ -699,10 +1034,12 @@ def _chi2_isf(alpha: float, dof: np.ndarray) -> np.ndarray:
     """Upper ``alpha`` quantile of chi2 with ``dof`` degrees of freedom (elementwise)."""
     from scipy.stats import chi2
 
-    return np.asarray(chi2.isf(alpha, dof), float)
+    u, inv = np.unique(np.asarray(dof, float), return_inverse=True)  # a few distinct values
+    return np.asarray(chi2.isf(alpha, u), float)[inv].reshape(np.shape(dof))
 
 
-def _prior_share(S: Any, prior_w: np.ndarray, C: sp.csr_matrix | None, wc: np.ndarray) -> float:
+def _prior_share(S: Any, prior_w: np.ndarray, C: sp.csr_matrix | None, wc: np.ndarray,
+                 fac0: Any = None) -> float:
     """``tr(S^-1 (P_z + C^T W_c C))``: the summed leverage of the parameter pseudo-observations
     and constraints in the reduced system (so ``n_par - share`` is the parameters' share of
     the redundancy taken from the image observations). Exact (inverse) for dense systems and
@@ -715,13 +1052,32 @@ def _prior_share(S: Any, prior_w: np.ndarray, C: sp.csr_matrix | None, wc: np.nd
     if C is not None and C.shape[0]:
         M = M + (C.T.multiply(wc[None, :]).tocsr() @ C)
     M = sp.csr_matrix(M)
-    solve_fn = _factor(S, 0.0)
+    if isinstance(S, np.ndarray):
+        # S = R^T R (the matrix of _factor at no damping): S^-1 = Z Z^T with Z = R^-1, and
+        # only the entries of S^-1 at the non-zeros of M are needed (row dot products of Z)
+        cf = getattr(fac0, "chol", None)
+        try:
+            if cf is not None and not cf[1]:
+                R = np.triu(cf[0])  # cho_factor leaves the other triangle unset
+            else:
+                A = S.copy()
+                d = np.diag(A).copy()
+                A[np.diag_indices_from(A)] += 1e-12 * max(float(d.max()), 1.0)
+                R = sla.cholesky(A, lower=False, check_finite=False)
+            Z, info = sla.lapack.dtrtri(R, lower=0)
+            Z = np.triu(Z)
+        except np.linalg.LinAlgError:
+            info = -1
+        if info == 0:
+            Mc = M.tocoo()
+            return float(np.sum(Mc.data * np.einsum("ij,ij->i", Z[Mc.row], Z[Mc.col])))
+    solve_fn = fac0 if fac0 is not None else _factor(S, 0.0)
     if isinstance(S, np.ndarray) or n <= 2000:
         Sinv = np.asarray(solve_fn(np.eye(n)))
         return float(np.sum(M.multiply(Sinv.T)))
     rng = np.random.default_rng(0)
     V = rng.choice([-1.0, 1.0], size=(n, 32))
-    SV = np.column_stack([np.asarray(solve_fn(V[:, k])).ravel() for k in range(32)])
+    SV = np.asarray(solve_fn(V)).reshape(n, 32)  # the 32 probes in one solve
     return float(np.mean(np.sum(SV * (M @ V), axis=0)))
 
 
@@ -740,7 +1096,7 @@ def _obs_redundancy(problem: Any, sysm: _System, st: dict[str, Any], C: sp.csr_m
     active = st["active"]
     pt_red = np.where(active, np.clip(2.0 - sysm.tr_pt, 0.0, 2.0), 0.0)
     tot = float(np.sum(pt_red))
-    par = problem.n_par - _prior_share(sysm.S, problem.prior_w, C, wc)
+    par = problem.n_par - _prior_share(sysm.S, problem.prior_w, C, wc, sysm.fac0)
     red_img = max(tot - max(par, 0.0), 1.0)
     f = red_img / tot if tot > 0 else 1.0
     dof = np.where(n_views <= 2, 1.0, 2.0)
@@ -763,7 +1119,8 @@ def _robust_scale2(u: np.ndarray, dof: np.ndarray, sel: np.ndarray) -> float:
 
     if not np.any(sel):
         return 1.0
-    med = np.asarray(chi2.median(dof[sel]), float)
+    vals, inv = np.unique(dof[sel], return_inverse=True)  # a few distinct values
+    med = np.asarray(chi2.median(vals), float)[inv]
     return float(np.median(u[sel] / med))
 
 
@@ -801,29 +1158,3 @@ def _suspicious_control(res: np.ndarray, w: np.ndarray, dE: np.ndarray, priors: 
     return {int(p): float(q) for p, q in zip(pts, ratio, strict=True) if q > 1.0}
 
 
-def intersect_points(
-    project_lin: Any, X0: np.ndarray, obs_point: np.ndarray, n_iter: int = 8,
-    tol: float = 1e-4,
-) -> np.ndarray:
-    """Multi-image forward intersection: Gauss-Newton on the points only.
-
-    ``project_lin(X) -> (r (n_obs, 2) px, Jx (n_obs, 2, 3))`` for all observation rows; stops
-    when the largest point step is below ``tol`` (m).
-    """
-    X = X0.copy()
-    n = X.shape[0]
-    psum = PointSum(obs_point, n)
-    for _ in range(n_iter):
-        r, Jx = project_lin(X)
-        ok = np.all(np.isfinite(r), axis=1)
-        r = np.where(ok[:, None], r, 0.0)
-        Jx = np.where(ok[:, None, None], Jx, 0.0)
-        N = psum(_ata2(Jx, Jx))
-        b = -psum(np.einsum("nki,nk->ni", Jx, r))
-        tr = np.trace(N, axis1=1, axis2=2)
-        N += (1e-9 * np.maximum(tr, 1e-12))[:, None, None] * np.eye(3)
-        dX = np.einsum("nij,nj->ni", inv3(N), b)
-        X = X + dX
-        if float(np.max(np.abs(dX), initial=0.0)) < tol:
-            break
-    return X
