@@ -3,9 +3,11 @@ growth up to 1,000 images.
 
 1. Paper scale: the simulator's ZY-3-like block, 36 images (12 strips x 3 cameras), 40,000 tie
    points, 20 GCPs, noise 0.3 px; EGSM with attitude order 6 (fixed), no pass-shared jitter,
-   variance components off (the paper's configuration); and the RFM affine baseline.
-   Reported: wall time of ``adjust_block`` (initial intersections, solve, check points),
-   Gauss-Newton iterations, seconds per iteration, sigma0, peak RSS.
+   variance components off (the paper's configuration), run ``PAPER_REPEATS`` times (the
+   machine is shared: the minimum and the load average are reported); the pass-shared default
+   and the RFM affine baseline once. Reported: wall time of ``adjust_block`` (initial
+   intersections, solve, check points), Gauss-Newton iterations, seconds per iteration, sigma0,
+   and the memory of the call (peak RSS during it, reset before it, minus the RSS before it).
 2. ``scipy.optimize.least_squares`` on the *same* problem (the EgsmProblem of (1) at the same
    start: the same weighted residuals, pseudo-observations, coupling constraints and control
    priors; unknowns the parameters and all ground points), ``method="trf"``,
@@ -14,21 +16,29 @@ growth up to 1,000 images.
    slower), capped at ``max_nfev``: time, evaluations, final cost against ours.
 3. Growth: a cheap synthetic generator (no vendor RPC fits): one ZY-3-like pass, the three
    cameras' true models chained along the orbit (images overlapping by 20 %), a smooth analytic
-   terrain, 300 tie points per nadir image observed in every image that sees them, one GCP per
-   3 images, the terrain as DEM control of the tie heights (nadir-nadir overlaps have no
-   base); initial models = EGSMs of the true models with 1-2 arcsec / 3 m biases and the
-   nominal (undeformed) CCD. EGSM attitude order 2, sparse reduced system from 3,000 parameters
-   on. Time and peak RSS of ``adjust_block`` for 36 ... 1,002 images.
+   terrain, 300 tie points per nadir image observed in every image that sees them (the image of
+   each chain found from the elapsed time, then by projections through nearby images only), one
+   GCP per 3 images, the terrain as DEM control of the tie heights (nadir-nadir overlaps have
+   no base); initial models = EGSMs of the true models with 1-2 arcsec / 3 m biases and the
+   nominal (undeformed) CCD. EGSM attitude order 2, sparse reduced system from 3,000
+   parameters on. 36 ... 1,002 images, each in a fresh process that loads the block from a
+   cache (``build/bench/``, keyed by a hash of the generator and the simulator / sensor / EGSM
+   code, built once in another process): baseline RSS after loading, peak RSS of the
+   adjustment (Linux ``clear_refs`` resets the peak after loading), their difference, time,
+   iterations; tracemalloc peak of the call for the small sizes (a second run: tracing costs
+   ~3x); growth exponents fitted on log-log.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import resource
 import subprocess
 import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,7 +48,12 @@ from egsm.core.errors import ConvergenceError
 
 
 def _rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    """Peak RSS (MB) of this process's address space since start or the last
+    :func:`_reset_peak_rss` (VmHWM). Not ``ru_maxrss``: after fork + exec a child's
+    ``ru_maxrss`` keeps the RSS its forked copy of the parent had (here the parent holding the
+    paper-scale block: ~3 GB for every size), and ``clear_refs`` does not reset it."""
+    hwm = _status_mb().get("VmHWM")
+    return hwm if hwm is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def _adjust(blk: Any, model: str, **kw: Any) -> tuple[Any, float]:
@@ -169,7 +184,20 @@ def _truth_rms(sim, models):
     return sim.truth_rms(models)
 
 
+def _terrain_height(lon: np.ndarray, lat: np.ndarray) -> np.ndarray:
+    """The growth blocks' smooth analytic terrain (m, ellipsoidal)."""
+    return 400.0 + 150.0 * np.sin(np.radians(lon) * 900.0) * np.cos(np.radians(lat) * 700.0)
+
+
+class _Terrain:
+    """The analytic terrain as a height source (DEM control of the tie heights)."""
+
+    def heights(self, lon: Any, lat: Any) -> np.ndarray:
+        return _terrain_height(np.asarray(lon, float), np.asarray(lat, float))
+
+
 def _cheap_block(n_images: int, ties_per_nadir: int = 300, seed: int = 3) -> Block:
+    """One ZY-3-like pass of ``n_images`` (three chains of n/3 images, module doc (3))."""
     from egsm.core.egsm.model import from_pushbroom
     from egsm.core.simulate import build_scenario
     from egsm.core.simulate.attitude import ARCSEC, AttitudeProfile
@@ -178,18 +206,8 @@ def _cheap_block(n_images: int, ties_per_nadir: int = 300, seed: int = 3) -> Blo
     sc = build_scenario("zy3", seed, n_strips=1, nadir_lines=2048, fb_lines=1280)
     cams = {im.image_id.split("_")[1]: im.true_model for im in sc.images}
     per = max(1, n_images // 3)
-
-    def h_of(lon: np.ndarray, lat: np.ndarray) -> np.ndarray:
-        return 400.0 + 150.0 * np.sin(np.radians(lon) * 900.0) * np.cos(np.radians(lat) * 700.0)
-
-    class _Terrain:
-        """The analytic terrain as a height source (DEM control of the tie heights)."""
-
-        def heights(self, lon: Any, lat: Any) -> np.ndarray:
-            return h_of(np.asarray(lon, float), np.asarray(lat, float))
-
+    h_of = _terrain_height
     truths: dict[str, Any] = {}
-    inits: dict[str, Any] = {}
     images = []
     for key, m0 in cams.items():
         dur = m0.height * m0.dt
@@ -202,12 +220,12 @@ def _cheap_block(n_images: int, ties_per_nadir: int = 300, seed: int = 3) -> Blo
             nom = replace(m, camera=m.camera.nominal(),
                           attitude=AttitudeProfile(t_ref=m.attitude.t_ref, bias=bias),
                           position_bias=tuple(rng.normal(0.0, 3.0, 3)))
-            inits[iid] = from_pushbroom(nom, orbit_order=3, attitude_order=3)
-            images.append(BlockImage(iid, m.camera.name, None, None, inits[iid], m.width,
-                                     m.height))
+            images.append(BlockImage(iid, m.camera.name, None, None,
+                                     from_pushbroom(nom, orbit_order=3, attitude_order=3),
+                                     m.width, m.height))
     # tie points from the nadir images, observed in every image that sees them
     nad = [i for i in truths if i.startswith("NAD")]
-    pts_lon, pts_lat, pts_h = [], [], []
+    pts_lon, pts_lat, pts_h, pts_t = [], [], [], []
     for iid in nad:
         m = truths[iid]
         s = rng.uniform(5, m.width - 5, ties_per_nadir)
@@ -218,17 +236,32 @@ def _cheap_block(n_images: int, ties_per_nadir: int = 300, seed: int = 3) -> Blo
         pts_lon.append(lon)
         pts_lat.append(lat)
         pts_h.append(h_of(lon, lat))
-    lon, lat, h = (np.concatenate(v) for v in (pts_lon, pts_lat, pts_h))
+        pts_t.append(m.line_time(l_))
+    lon, lat, h, t_pt = (np.concatenate(v) for v in (pts_lon, pts_lat, pts_h, pts_t))
     n = lon.size
+    t_nad0 = truths[nad[0]].t0
     ob_p, ob_i, ob_s, ob_l = [], [], [], []
     for key in ("FWD", "NAD", "BWD"):
         ids = [i for i in truths if i.startswith(key)]
         m0 = truths[ids[0]]
-        _, l0 = m0.project(lon, lat, h)  # line in the first image of the chain
         step = 0.8 * m0.height
-        guess = np.where(np.isfinite(l0), np.floor(l0 / step), -10).astype(int)
+        # the image of the chain that sees each point: first guess from the elapsed time (the
+        # chains' first images see the same ground), then moved by the line of a projection
+        # through the guessed image (projections far outside an image's span are not valid)
+        j = np.floor((t_pt - t_nad0) / (step * m0.dt)).astype(int)
+        for _ in range(4):
+            jc = np.clip(j, 0, len(ids) - 1)
+            nj = jc.copy()
+            for k in np.unique(jc):
+                sel = np.flatnonzero(jc == k)
+                _, l_ = truths[ids[k]].project(lon[sel], lat[sel], h[sel])
+                ok = np.isfinite(l_)
+                nj[sel[ok]] = k + np.floor(l_[ok] / step).astype(int)
+            if np.array_equal(nj, j):
+                break
+            j = nj
         for d in (-1, 0, 1):
-            kk = guess + d
+            kk = j + d
             for k in np.unique(kk[(kk >= 0) & (kk < len(ids))]):
                 sel = np.flatnonzero(kk == k)
                 m = truths[ids[k]]
@@ -255,35 +288,56 @@ def run() -> str:
     sim = simulate_block("zy3", None, seed=7, n_tie=40000, n_strips=12, strip_offset=0.8)
     t_sim = time.perf_counter() - t
     rows = []
-    for label, model, kw in (
+    for label, model, kw, reps in (
             ("egsm per-image (paper), attitude order 6", "egsm",
-             {"attitude_order": 6, "pass_shared": False, "variance_components": False}),
+             {"attitude_order": 6, "pass_shared": False, "variance_components": False},
+             PAPER_REPEATS),
+            ("egsm per-image (paper), adaptive per-axis orders", "egsm",
+             {"pass_shared": False, "variance_components": False}, 1),
             ("egsm default (pass-shared jitter, searched)", "egsm",
-             {"variance_components": False}),
-            ("rfm-affine", "rfm-affine", {"variance_components": False})):
-        res, dt = _adjust(sim, model, max_iter=15, **kw)
-        rows.append((label, res, dt))
+             {"variance_components": False}, 1),
+            ("rfm-affine", "rfm-affine", {"variance_components": False}, 1)):
+        times, loads, mems = [], [], []
+        for _ in range(reps):
+            loads.append(os.getloadavg()[0])
+            base = _status_mb()["VmRSS"]
+            reset = _reset_peak_rss()
+            res, dt = _adjust(sim, model, max_iter=15, **kw)
+            times.append(dt)
+            mems.append(_rss_mb() - base if reset else float("nan"))
+        rows.append((label, res, times, loads, max(mems)))
     out += [f"Paper scale: simulated ZY-3-like block, {len(sim.image_ids)} images, 40,000 tie "
             f"points, {sim.n_observations:,} observations (simulation {t_sim:.0f} s, not "
-            "counted). Time = the whole `adjust_block` call.", "",
-            "| model | time (s) | iterations | s / iteration | sigma0 (px) | check XY / Z RMSE "
-            "(m) | vs truth (px) | rejected | converged | peak RSS (MB) |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
-    for label, res, dt in rows:
+            "counted). Time = the whole `adjust_block` call; the paper's model is run "
+            f"{PAPER_REPEATS} times (min, then every run) with the 1-minute load average of "
+            "this 2-core machine (shared with other jobs) at the start of each run. Memory = "
+            "the peak RSS during the call minus the RSS before it (peak reset before each "
+            "call).", "",
+            "| model | time (s) | load | iterations | s / iteration | sigma0 (px) | check XY / "
+            "Z RMSE (m) | vs truth (px) | rejected | converged | memory (MB) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for label, res, times, loads, mem in rows:
         s = res.summary()
-        out.append(f"| {label} | {dt:.1f} | {res.iterations} | "
-                   f"{res.timings.get('solve', dt) / max(res.iterations, 1):.2f} | "
+        tt = f"{min(times):.1f}" + (f" ({', '.join(f'{v:.1f}' for v in times)})"
+                                    if len(times) > 1 else "")
+        ll = ", ".join(f"{v:.1f}" for v in loads)
+        out.append(f"| {label} | {tt} | {ll} | {res.iterations} | "
+                   f"{res.timings.get('solve', min(times)) / max(res.iterations, 1):.2f} | "
                    f"{res.sigma0:.4f} | {res.check_stats['XY']['rmse']:.2f} / "
                    f"{res.check_stats['Z']['rmse']:.2f} | {_truth_rms(sim, res.models):.3f} | "
-                   f"{s['n_rejected']} | {res.converged} | {_rss_mb():.0f} |")
+                   f"{s['n_rejected']} | {res.converged} | {mem:.0f} |")
     out += ["", "vs truth: RMS over all observations of model(true ground) - noise-free true "
             "image coordinates. The per-image model fits the noise (its sigma0) but, "
-            "without DEM control and with few GCPs over the 12 scenes, its attitude polynomials "
-            "trade a smooth block deformation (the datum defect of per-image polynomials: "
-            "fore/aft pitch of one ground point at different times); the pass-shared model "
-            "gives the cameras of a pass one attitude perturbation in time, which removes it. "
-            "Its time is dominated by the jitter-frequency search (`jitter_search`: "
-            f"{rows[1][1].timings.get('jitter_search', float('nan')):.0f} s); with given "
+            "without DEM control and with few GCPs over the 12 scenes, free high orders on "
+            "every attitude axis (order 6) trade a smooth block deformation (the datum defect "
+            "of per-image polynomials: fore/aft pitch of one ground point at different times); "
+            "the default adaptive orders raise only the axes whose residuals ask for it "
+            "(here roll; the row's orders: "
+            f"{sorted({tuple(o['attitude_orders_rpy']) for o in rows[1][1].orders.values()})}"
+            "), which keeps that deformation small. The pass-shared model gives the cameras of "
+            "a pass one attitude perturbation in time, which removes it. Its time is dominated "
+            "by the jitter-frequency search (`jitter_search`: "
+            f"{rows[2][1].timings.get('jitter_search', float('nan')):.0f} s); with given "
             "frequencies it is one solve."]
     out.append("")
     lq = _lsq_same_problem(sim, max_nfev=6)
@@ -297,33 +351,202 @@ def run() -> str:
             f"| scipy least_squares (max_nfev 6) | {lq['lsq_time']:.1f} | {lq['lsq_nfev']} "
             f"fun / {lq['lsq_njev']} jac (status {lq['lsq_status']}) | {lq['lsq_cost']:.1f} |",
             ""]
-    out += ["Growth (cheap synthetic chains, EGSM attitude order 2, 300 ties per nadir "
-            "image, DEM height control):", "", "| images | observations | parameters | time "
-            "(s) | iterations | sigma0 (px) | peak RSS (MB) |", "|---|---|---|---|---|---|---|"]
-    for n_img in (36, 120, 360, 1002):
-        # a fresh process per size: peak RSS of that adjustment alone
-        r = json.loads(subprocess.run([sys.executable, __file__, "--growth", str(n_img)],
-                                      capture_output=True, text=True, check=True
-                                      ).stdout.strip().splitlines()[-1])
-        out.append(f"| {r['images']} | {r['obs']:,} | ~{r['npar']:,} | {r['time']:.1f} | "
-                   f"{r['it']} | {r['sigma0']:.3f} | {r['rss']:.0f} (block {r['rss0']:.0f}) |")
-    out.append("")
+    out += _growth_section(_growth_rows(trace_max=GROWTH_TRACE_MAX))
     return "\n".join(out)
 
 
-def _growth_case(n_img: int) -> dict[str, Any]:
+def _growth_section(rows: list[dict[str, Any]]) -> list[str]:
+    """The growth table (markdown lines) from the per-size child results."""
+    out = ["Growth (cheap synthetic chains: one pass, three cameras, 300 ties per nadir image, "
+           "one GCP per 3 images, DEM height control; EGSM attitude order 2, dense reduced "
+           "system up to 3,000 parameters, sparse SuperLU above). Each size runs in a fresh "
+           "process that loads the cached block (`build/bench/growth_<n>_<code hash>.pkl`, "
+           "built once in another process), takes its RSS (baseline), resets the peak RSS "
+           "and adjusts: peak = the largest RSS during `adjust_block`, extra = peak - "
+           f"baseline. tracemalloc (Python and numpy allocations of the call alone) slows "
+           f"the call ~3x, so it is a second run, made up to {GROWTH_TRACE_MAX} images.", "",
+           "| images (with ties) | observations | points | parameters | time (s) | solve (s) "
+           "| iterations | sigma0 (px) | baseline RSS (MB) | peak RSS (MB) | extra (MB) | "
+           "tracemalloc peak (MB) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        tm = f"{r['trace_peak']:.0f}" if "trace_peak" in r else "-"
+        out.append(f"| {r['images']} ({r['images_obs']}) | {r['obs']:,} | {r['points']:,} | "
+                   f"~{r['npar']:,} | {r['time']:.1f} | {r['solve']:.1f} | {r['it']} | "
+                   f"{r['sigma0']:.3f} | {r['base']:.0f} | {r['peak']:.0f} | "
+                   f"{r['peak'] - r['base']:.0f} | {tm} |")
+    n = [r["images"] for r in rows]
+    a = _exponent(n, [r["time"] for r in rows])
+    a_it = _exponent(n, [r["time"] / max(r["it"], 1) for r in rows])
+    b = _exponent(n, [r["peak"] - r["base"] for r in rows])
+    b_tot = _exponent(n, [r["peak"] for r in rows])
+    out += ["", f"Growth exponents (least-squares slope of log-log over the {len(rows)} "
+            f"sizes): time ~ n^{a:.2f} (per iteration n^{a_it:.2f}), extra memory ~ "
+            f"n^{b:.2f} (peak RSS n^{b_tot:.2f}); observations and points grow ~ n^"
+            f"{_exponent(n, [r['obs'] for r in rows]):.2f}. The chain ends have FWD/BWD images "
+            "without ties (their views leave the nadir coverage): they keep their a priori "
+            "parameters.", ""]
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# growth: one fresh process per size, the block cached under build/bench/
+# ------------------------------------------------------------------------------------------------
+PAPER_REPEATS = 3  # runs of the paper's per-image model (min reported: shared machine)
+GROWTH_TRACE_MAX = 120  # largest growth size also run under tracemalloc (~3x slower)
+GROWTH_SIZES = (36, 120, 360, 1002)  # three cameras: 1,002 = 3 x 334 (the "1,000 images" case)
+CACHE = Path(__file__).resolve().parent.parent / "build" / "bench"
+_GEN_VERSION = 2  # bump when _cheap_block changes its output
+
+
+def _source_hash() -> str:
+    """Hash of the code a cached growth block depends on (simulator, sensor and EGSM models,
+    the generator itself): a change of any of them rebuilds the cache."""
+    import hashlib
+    import inspect
+
+    import egsm.core as ec
+
+    root = Path(ec.__file__).resolve().parent
+    h = hashlib.sha256(f"{_GEN_VERSION}".encode())
+    for sub in ("simulate", "sensor", "egsm"):
+        for f in sorted((root / sub).glob("*.py")):
+            h.update(f.read_bytes())
+    for fn in (_cheap_block, _terrain_height):
+        h.update(inspect.getsource(fn).encode())
+    return h.hexdigest()[:12]
+
+
+def _block_path(n_img: int) -> Path:
+    return CACHE / f"growth_{n_img}_{_source_hash()}.pkl"
+
+
+def _ensure_block(n_img: int) -> tuple[Path, float | None]:
+    """The cached growth block of ``n_img`` images, built in a separate process when missing
+    (so that the measuring process never holds the generator's memory). Returns (path,
+    generation time in s or None when cached)."""
+    path = _block_path(n_img)
+    if path.exists():
+        return path, None
+    t = time.perf_counter()
+    subprocess.run([sys.executable, __file__, "--build", str(n_img), str(path)], check=True,
+                   capture_output=True, text=True)
+    return path, time.perf_counter() - t
+
+
+def _build_case(n_img: int, path: Path) -> None:
+    """Child process: generate the block and write its pickle to ``path`` atomically."""
+    import pickle
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for old in path.parent.glob(f"growth_{n_img}_*.pkl"):  # stale versions
+        old.unlink()
     blk = _cheap_block(n_img)
-    rss0 = _rss_mb()
-    res, dt = _adjust(blk, "egsm", attitude_order=2, pass_shared=False,
-                      variance_components=False, max_iter=10, dem=True)
+    blk.dem = None  # re-attached on loading (a class of this script: not pickled by name)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_bytes(pickle.dumps(blk, protocol=pickle.HIGHEST_PROTOCOL))
+    os.replace(tmp, path)
+
+
+def _load_block(path: Path) -> Block:
+    """A cached growth block (built by :func:`_ensure_block`) with its terrain DEM."""
+    import pickle
+
+    blk = pickle.loads(Path(path).read_bytes())
+    blk.dem = _Terrain()
+    return blk
+
+
+def _status_mb() -> dict[str, float]:
+    """Current and peak resident set size (MB) of this process (/proc/self/status)."""
+    out = {}
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(("VmRSS:", "VmHWM:")):
+                k, v = line.split(":", 1)
+                out[k] = int(v.split()[0]) / 1024.0
+    return out
+
+
+def _reset_peak_rss() -> bool:
+    """Reset the peak RSS (VmHWM) to the current RSS (Linux ``clear_refs`` 5)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+GROWTH_KW = {"attitude_order": 2, "pass_shared": False, "variance_components": False,
+             "max_iter": 10, "dem": True}
+
+
+def _growth_case(path: Path, trace: bool) -> dict[str, Any]:
+    """Child process (fresh interpreter): load the cached block, record the baseline RSS, then
+    adjust and record the peak RSS of the adjustment (peak reset after loading), and with
+    ``trace`` a second, traced adjustment for the tracemalloc peak of the call alone."""
+    import gc
+
+    # the libraries the adjustment loads on first use, before the baseline (their code is
+    # not the adjustment's memory)
+    import scipy.linalg  # noqa: F401
+    import scipy.sparse.linalg  # noqa: F401
+    import scipy.stats  # noqa: F401
+
+    blk = _load_block(path)
+    gc.collect()
+    load_peak = _rss_mb()
+    base = _status_mb()["VmRSS"]
+    reset = _reset_peak_rss()
+    res, dt = _adjust(blk, "egsm", **GROWTH_KW)
+    peak = _rss_mb()
     npar = sum(3 * (o["position_order"] + 1) + 3 * (o["attitude_order"] + 1)
                for o in res.orders.values())
-    return {"images": len(blk.images), "obs": blk.n_observations, "npar": npar, "time": dt,
-            "it": res.iterations, "sigma0": res.sigma0, "rss": _rss_mb(), "rss0": rss0}
+    n_with_obs = int(np.unique(blk.obs_image).size)
+    out = {"images": len(blk.images), "images_obs": n_with_obs, "obs": blk.n_observations,
+           "points": int(np.unique(blk.obs_point).size), "npar": npar, "time": dt,
+           "it": res.iterations, "sigma0": res.sigma0, "converged": bool(res.converged),
+           "base": base, "peak": peak if reset else float("nan"), "load_peak": load_peak,
+           "solve": res.timings.get("solve", float("nan"))}
+    del res
+    gc.collect()
+    if trace:
+        import tracemalloc
+
+        tracemalloc.start()
+        t = time.perf_counter()
+        _adjust(blk, "egsm", **GROWTH_KW)
+        out["trace_time"] = time.perf_counter() - t
+        out["trace_peak"] = tracemalloc.get_traced_memory()[1] / 2 ** 20
+        tracemalloc.stop()
+    return out
+
+
+def _growth_rows(trace_max: int = 0) -> list[dict[str, Any]]:
+    """One fresh child process per size (tracemalloc run for sizes up to ``trace_max``)."""
+    rows = []
+    for n_img in GROWTH_SIZES:
+        path, t_gen = _ensure_block(n_img)
+        cmd = [sys.executable, __file__, "--growth", str(path)] + (
+            ["--trace"] if n_img <= trace_max else [])
+        r = json.loads(subprocess.run(cmd, capture_output=True, text=True, check=True
+                                      ).stdout.strip().splitlines()[-1])
+        r["gen_time"] = t_gen
+        rows.append(r)
+    return rows
+
+
+def _exponent(x: list[float], y: list[float]) -> float:
+    """Least-squares slope of log y against log x (y ~ x^slope)."""
+    lx, ly = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
+    ok = np.isfinite(lx) & np.isfinite(ly)
+    return float(np.polyfit(lx[ok], ly[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
 
 
 if __name__ == "__main__":
-    if len(sys.argv) == 3 and sys.argv[1] == "--growth":
-        print(json.dumps(_growth_case(int(sys.argv[2]))))
+    if len(sys.argv) >= 3 and sys.argv[1] == "--growth":
+        print(json.dumps(_growth_case(Path(sys.argv[2]), "--trace" in sys.argv[3:])))
+    elif len(sys.argv) == 4 and sys.argv[1] == "--build":
+        _build_case(int(sys.argv[2]), Path(sys.argv[3]))
     else:
         print(run())

@@ -42,7 +42,7 @@ Models = Mapping[Any, Any] | Sequence[Any]
 ProjectLin = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
-def _inv3(A: np.ndarray) -> np.ndarray:
+def inv3(A: np.ndarray) -> np.ndarray:
     """Closed-form inverse of a stack of 3x3 matrices (n, 3, 3) (adjugate / determinant)."""
     a, b, c = A[:, 0, 0], A[:, 0, 1], A[:, 0, 2]
     d, e, f = A[:, 1, 0], A[:, 1, 1], A[:, 1, 2]
@@ -122,7 +122,7 @@ def intersect_points(
         b = -psum(np.einsum("nki,nk->ni", Jw, r))
         tr = np.trace(N, axis1=1, axis2=2)
         N += (1e-9 * np.maximum(tr, 1e-12))[:, None, None] * np.eye(3)
-        dX = np.einsum("nij,nj->ni", _inv3(N), b)
+        dX = np.einsum("nij,nj->ni", inv3(N), b)
         X = X + dX
         if float(np.max(np.abs(dX), initial=0.0)) < tol:
             break

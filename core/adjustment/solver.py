@@ -71,6 +71,7 @@ import scipy.sparse.linalg as spla
 from ..errors import ConvergenceError
 from ..feedback import ensure_feedback
 from ..geodesy import ecef_to_geodetic
+from ..intersection import inv3
 
 #: Largest parameter count solved with a dense Cholesky factorisation.
 DENSE_MAX = 3000
@@ -201,25 +202,6 @@ def enu_frames(X: np.ndarray) -> np.ndarray:
     n = np.stack([-sf * cl, -sf * sl, cf], axis=1)
     u = np.stack([cf * cl, cf * sl, sf], axis=1)
     return np.stack([e, n, u], axis=1)
-
-
-def inv3(A: np.ndarray) -> np.ndarray:
-    """Closed-form inverse of a stack of 3x3 matrices (n, 3, 3)."""
-    a, b, c = A[:, 0, 0], A[:, 0, 1], A[:, 0, 2]
-    d, e, f = A[:, 1, 0], A[:, 1, 1], A[:, 1, 2]
-    g, h, i = A[:, 2, 0], A[:, 2, 1], A[:, 2, 2]
-    co = np.empty_like(A)
-    co[:, 0, 0] = e * i - f * h
-    co[:, 0, 1] = c * h - b * i
-    co[:, 0, 2] = b * f - c * e
-    co[:, 1, 0] = f * g - d * i
-    co[:, 1, 1] = a * i - c * g
-    co[:, 1, 2] = c * d - a * f
-    co[:, 2, 0] = d * h - e * g
-    co[:, 2, 1] = b * g - a * h
-    co[:, 2, 2] = a * e - b * d
-    det = a * co[:, 0, 0] + b * co[:, 1, 0] + c * co[:, 2, 0]
-    return co / det[:, None, None]
 
 
 def inv2(A: np.ndarray) -> np.ndarray:
