@@ -655,7 +655,10 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     t = time.perf_counter()
     searching = use_jit and given is None
     first_is_final = not (detect or searching or adaptive)
-    sres = run(prob, X, use_vce=bool(vce) and first_is_final, fbk=fb.scaled(5, 40))
+    # (with adaptive orders alone the first solve only gives the residual pattern of the
+    # first order round: a few iterations, like the later rounds)
+    sres = run(prob, X, use_vce=bool(vce) and first_is_final, fbk=fb.scaled(5, 40),
+               iters=min(6, max_iter) if adaptive and not (searching or detect) else max_iter)
     # -- CCD joints from the residuals (single-segment cameras, e.g. recovered from RPCs) ------
     # -- jitter frequencies by the adjustment cost ----------------------------------------------
     t = time.perf_counter()
@@ -710,9 +713,13 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     rounds = 6 if adaptive else 1
     for rnd in range(rounds):
         fb.check_cancel()
+        # an order round only needs the residual pattern: a few warm-started iterations;
+        # the round that raises nothing is then solved to convergence (below)
+        short = adaptive and rnd < rounds - 1
         if not first_is_final:
             p = build(ao, jspec if use_jit else None)
             sres = run(p, sres.X, (prob, sres), use_vce=bool(vce),
+                       iters=min(4, max_iter) if short else max_iter,
                        fbk=fb.scaled(40 + 55 * rnd / rounds, 40 + 55 * (rnd + 1) / rounds))
             prob = p
         first_is_final = False
@@ -733,6 +740,8 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
                 raised.append(f"{iid}->{'/'.join(map(str, ax[iid]))} (chi2/dof "
                               + "/".join(f"{v:.1f}" for v in idx) + ")")
         if not raised:
+            if not sres.converged:
+                sres = run(prob, sres.X, (prob, sres), use_vce=bool(vce))
             break
         messages.append("attitude orders (roll/pitch/yaw) raised: " + ", ".join(raised))
     timings["orders"] = time.perf_counter() - t
