@@ -18,8 +18,7 @@ apart, then refined to the best position within +-``step_px`` on a 1 px grid. Th
 with it (the new segment's own quadratic absorbs the smooth shapes a single quadratic leaves,
 which a local straight-line test can mistake for steps) and looks again, up to
 ``max_joints`` rounds. Once a joint is found, the other joints of the equal-chip layouts
-through it (:func:`equal_layouts`) are tested at their a-priori positions
-(:func:`confirm_joints`, chi2 > 9).
+through it are tested at their a-priori positions (:func:`complete_layout`, chi2 > 9).
 """
 
 from __future__ import annotations
@@ -60,6 +59,28 @@ def step_statistic(s: np.ndarray, res: np.ndarray, s_j: float, window: float) ->
     return float(chi)
 
 
+def _finite_sorted(s: np.ndarray, res: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = np.asarray(s, float)
+    res = np.asarray(res, float)
+    ok = np.all(np.isfinite(res), axis=1) & np.isfinite(s)
+    order = np.argsort(s[ok])
+    return s[ok][order], res[ok][order]
+
+
+def _window(width: float, window: float | None) -> float:
+    """Half-width of the line fits (default: width / 24, at least 64 px)."""
+    return float(window or max(64.0, width / 24.0))
+
+
+def _best_near(s: np.ndarray, res: np.ndarray, centre: float, half: float,
+               window: float) -> tuple[float, float]:
+    """Position and chi2 of the largest step statistic on a 1 px grid within +-``half``."""
+    fine = np.arange(centre - half, centre + half + 0.5, 1.0)
+    chi = np.array([step_statistic(s, res, c, window) for c in fine])
+    k = int(np.argmax(chi))
+    return float(fine[k]), float(chi[k])
+
+
 def detect_joints(s: np.ndarray, res: np.ndarray, width: float, *, window: float | None = None,
                   step_px: float | None = None, threshold: float = 25.0,
                   min_segment_px: float | None = None, max_joints: int = 12
@@ -78,13 +99,8 @@ def detect_joints(s: np.ndarray, res: np.ndarray, width: float, *, window: float
     Returns:
         (joints, [(position, chi2), ...] of the accepted joints).
     """
-    s = np.asarray(s, float)
-    res = np.asarray(res, float)
-    ok = np.all(np.isfinite(res), axis=1) & np.isfinite(s)
-    s, res = s[ok], res[ok]
-    order = np.argsort(s)
-    s, res = s[order], res[order]
-    window = float(window or max(64.0, width / 24.0))
+    s, res = _finite_sorted(s, res)
+    window = _window(width, window)
     step_px = float(step_px or window / 4.0)
     min_seg = float(min_segment_px or 2.0 * window)
     cand = np.arange(min_seg, width - min_seg + 1e-9, step_px)
@@ -98,11 +114,7 @@ def detect_joints(s: np.ndarray, res: np.ndarray, width: float, *, window: float
             continue
         if any(abs(cand[k] - j) < min_seg for j, _ in joints):
             continue
-        # refine on a 1 px grid within +- step_px
-        fine = np.arange(cand[k] - step_px, cand[k] + step_px + 0.5, 1.0)
-        fchi = np.array([step_statistic(s, res, c, window) for c in fine])
-        best = float(fine[int(np.argmax(fchi))])
-        joints.append((best, float(np.max(fchi))))
+        joints.append(_best_near(s, res, float(cand[k]), step_px, window))
         taken |= np.abs(cand - cand[k]) < min_seg
     return sorted(j for j, _ in joints), sorted(joints)
 
@@ -113,9 +125,9 @@ def equal_layouts(joints: list[float], width: float, *, max_segments: int = 16,
     interior joints ``k * width / n`` contain each detected joint within ``tol_px``.
 
     Push-broom focal planes are butted from identical CCD chips, so once a joint is found the
-    other joints of an equal layout are candidates known in advance; they are tested with
-    :func:`confirm_joints` at those positions (one test each, so a lower threshold than the
-    free search's) by the adjustment."""
+    other joints of an equal layout are candidates known in advance; they are tested at those
+    positions (one test each, so a lower threshold than the free search's):
+    :func:`complete_layout`."""
     out = []
     if not joints:
         return out
@@ -133,16 +145,22 @@ def confirm_joints(s: np.ndarray, res: np.ndarray, positions: list[float], width
                    search_px: float = 4.0) -> list[tuple[float, float]]:
     """Joints among a-priori ``positions`` whose step statistic (best within ``+-search_px``,
     1 px grid) exceeds ``threshold`` (chi2, 2 dof; 9: p ~ 0.011 per position)."""
-    s = np.asarray(s, float)
-    res = np.asarray(res, float)
-    ok = np.all(np.isfinite(res), axis=1) & np.isfinite(s)
-    s, res = s[ok], res[ok]
-    window = float(window or max(64.0, width / 24.0))
-    out = []
-    for p in positions:
-        fine = np.arange(p - search_px, p + search_px + 0.5, 1.0)
-        chi = np.array([step_statistic(s, res, c, window) for c in fine])
-        k = int(np.argmax(chi))
-        if chi[k] > threshold:
-            out.append((float(fine[k]), float(chi[k])))
-    return out
+    s, res = _finite_sorted(s, res)
+    window = _window(width, window)
+    found = [_best_near(s, res, float(p), search_px, window) for p in positions]
+    return [(j, c) for j, c in found if c > threshold]
+
+
+def complete_layout(s: np.ndarray, res: np.ndarray, joints: list[float], width: float, *,
+                    tol_px: float = 8.0) -> tuple[int, list[tuple[float, float]]]:
+    """The other joints of the equal-chip layout through ``joints``: of the layouts of
+    :func:`equal_layouts`, the one with the most joints confirmed at its a-priori positions
+    (:func:`confirm_joints`; the fewest segments on a tie). Returns (its number of segments,
+    [(position, chi2), ...] of the confirmed new joints); (0, []) when none is confirmed."""
+    best: tuple[int, list[tuple[float, float]]] = (0, [])
+    for lay in equal_layouts(joints, width, tol_px=tol_px):
+        rest = [p for p in lay if all(abs(p - o) > tol_px for o in joints)]
+        conf = confirm_joints(s, res, rest, width)
+        if len(conf) > len(best[1]):
+            best = (len(lay) + 1, conf)
+    return best

@@ -564,7 +564,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     po = {i: int((0 if use_jit else 1) if orbit_order is None else orbit_order) for i in ids}
     adaptive = attitude_order is None
     # per image and axis (roll, pitch, yaw): the problem carries the largest order, the
-    # coefficients above an axis's own order are pinned to zero (see build)
+    # coefficients above an axis's own order are held at zero (see build)
     ax: dict[str, list[int]] = {}
     for i in ids:
         spec = attitude_order.get(i, 2) if isinstance(attitude_order, dict) else (
@@ -576,7 +576,6 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         else:
             raise InputError(f"attitude_order for {i}: {spec!r}; give an order >= 0 or "
                              "(roll, pitch, yaw) orders.")
-    ao = {i: max(ax[i]) for i in ids}
     # -- CCD segments ---------------------------------------------------------------------------
     ccd_nodes: dict[str, list[float]] = {}
     ap_off: set[str] = set()
@@ -599,9 +598,10 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         vce = len(ids) >= 2
     tie = role == "tie"
 
-    def build(ao_: dict[str, int], jspec: JitterSpec | None) -> EgsmProblem:
+    def build(jspec: JitterSpec | None) -> EgsmProblem:
         p = EgsmProblem(models, blk.obs_image, blk.obs_sample, blk.obs_line, sensors,
-                        pos_order=po, att_order=ao_, ccd_nodes=ccd_nodes, sigmas=sig,
+                        pos_order=po, att_order={i: max(ax[i]) for i in ids},
+                        ccd_nodes=ccd_nodes, sigmas=sig,
                         jitter=jspec)
         p.bind(obs_point)
         p.set_weights(sigma_ref)
@@ -632,11 +632,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         vg = obs_img_idx if use_vce else None
         t_s = time.perf_counter()
         fp = FixedParameters(p, p.free)
-        own = None
-        if use_vce:  # free parameters owned by each image
-            own = p.own_parameters() - np.array([
-                np.count_nonzero(~p.free[im.off_pos:im.off_att + 3 * (im.att_order + 1)])
-                for im in p.imgs.values()], float)
+        own = p.own_parameters(p.free) if use_vce else None
         r = solve(fp, X_, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w, tie_mask=tie,
                   max_iter=iters, z0=None if z0 is None else fp.reduce(z0), rejected0=rej0,
                   feedback=fbk, raise_on_failure=False, vce_groups=vg, vce_local_params=own,
@@ -647,7 +643,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         return r
 
     t = time.perf_counter()
-    prob = build(ao, given)
+    prob = build(given)
     z0 = np.zeros(prob.n_par)
     X = _initial_points(lambda X_: prob.linearize(z0, X_, False), models, blk, obs_point, first,
                         h0, obs_w)
@@ -659,7 +655,6 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     # first order round: a few iterations, like the later rounds)
     sres = run(prob, X, use_vce=bool(vce) and first_is_final, fbk=fb.scaled(5, 40),
                iters=min(6, max_iter) if adaptive and not (searching or detect) else max_iter)
-    # -- CCD joints from the residuals (single-segment cameras, e.g. recovered from RPCs) ------
     # -- jitter frequencies by the adjustment cost ----------------------------------------------
     t = time.perf_counter()
     jspec = given
@@ -672,37 +667,33 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         def spec_of(freqs: list[float]) -> JitterSpec:
             return JitterSpec({g: list(freqs) for g in groups})
 
+        def current() -> list[float]:  # the frequencies of the current solution
+            return list(state["prob"].jitter.frequencies.get(next(iter(groups)), []))
+
         def cost_of(freqs: list[float]) -> float:
             fb.check_cancel()
-            p = build(ao, spec_of(freqs))
+            p = build(spec_of(freqs))
             r = run(p, state["sres"].X, (state["prob"], state["sres"]), iters=1, robust=False,
                     predict_only=True)
             return float(r.cost)
 
         def spectrum_of(freqs: list[float], grid: np.ndarray) -> np.ndarray:
-            if freqs and list(state["prob"].jitter.frequencies.get(
-                    next(iter(groups)), [])) != list(freqs):
-                p = build(ao, spec_of(freqs))
+            if freqs and current() != list(freqs):
+                p = build(spec_of(freqs))
                 r = run(p, state["sres"].X, (state["prob"], state["sres"]))
                 state.update(prob=p, sres=r)
             return jt.residual_spectrum(state["sres"], blk, models, groups, grid)
 
-        # fringe spacing: 1 / (largest time between image centres of a pass); f_low: 1.5 /
-        # shortest image duration
-        gaps, durs = [], []
-        for grp in groups.values():
-            tc = [float(models[i].line_time(np.array([0.5 * models[i].height]))[0]) for i in grp]
-            gaps.append(float(np.ptp(tc)))
-            durs.extend(abs(models[i].height * models[i].dt) for i in grp)
+        # fringe spacing: 1 / (largest time between image centres of a pass)
+        gaps = [float(np.ptp([models[i].line_time(np.array([0.5 * models[i].height]))[0]
+                              for i in grp])) for grp in groups.values()]
         fringe = 1.0 / max(max(gaps), 1e-3)
-        f_low = min(1.5 / max(min(durs), 1e-3), jt.F_MAX)
-        del f_low  # a low-frequency grid scan (f_low=...) finds nothing the spectrum misses
         freqs, msgs, jit_table = jt.search_frequencies(
             cost_of, spectrum_of, span, float(sres.cost), float(sres.sigma0), fringe_hz=fringe)
         messages.extend(msgs)
         if freqs:
             jspec = spec_of(freqs)
-            if list(state["prob"].jitter.frequencies.get(next(iter(groups)), [])) == freqs:
+            if current() == freqs:
                 prob, sres = state["prob"], state["sres"]
         else:
             use_jit = False
@@ -717,7 +708,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         # the round that raises nothing is then solved to convergence (below)
         short = adaptive and rnd < rounds - 1
         if not first_is_final:
-            p = build(ao, jspec if use_jit else None)
+            p = build(jspec if use_jit else None)
             sres = run(p, sres.X, (prob, sres), use_vce=bool(vce),
                        iters=min(4, max_iter) if short else max_iter,
                        fbk=fb.scaled(40 + 55 * rnd / rounds, 40 + 55 * (rnd + 1) / rounds))
@@ -735,7 +726,6 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
             up = [a for a in range(3) if idx[a] > 1.5 and ax[iid][a] < max_attitude_order]
             for a in up:
                 ax[iid][a] = min(ax[iid][a] + step, max_attitude_order)
-            ao[iid] = max(ax[iid])
             if up:
                 raised.append(f"{iid}->{'/'.join(map(str, ax[iid]))} (chi2/dof "
                               + "/".join(f"{v:.1f}" for v in idx) + ")")
@@ -767,24 +757,15 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
             j, c = max(new, key=lambda jc: jc[1])
             nodes = sorted(old + [j])
             added.append(f"{sname} {j:.0f} px (chi2 {c:.0f})")
-            # identical butted chips: the rest of an equal layout through the joints found
-            # are a-priori positions, each confirmed by its own step test
-            # (the layout with the most confirmed joints; the fewest segments on a tie)
-            best: tuple[int, list[tuple[float, float]]] = (0, [])
-            for lay in ccdmod.equal_layouts(nodes, float(cam.width)):
-                rest = [p_ for p_ in lay if all(abs(p_ - o) > 8.0 for o in nodes)]
-                conf = ccdmod.confirm_joints(blk.obs_sample[m], sres.residuals[m], rest,
-                                             float(cam.width))
-                if len(conf) > len(best[1]):
-                    best = (len(lay) + 1, conf)
-            nodes = sorted(nodes + [jc[0] for jc in best[1]])
-            added.extend(f"{sname} {jc[0]:.0f} px (equal {best[0]}-chip layout, chi2 "
-                         f"{jc[1]:.0f})" for jc in best[1])
-            ccd_nodes[sname] = nodes
+            n_chips, conf = ccdmod.complete_layout(blk.obs_sample[m], sres.residuals[m], nodes,
+                                                   float(cam.width))
+            added.extend(f"{sname} {jc[0]:.0f} px (equal {n_chips}-chip layout, chi2 "
+                         f"{jc[1]:.0f})" for jc in conf)
+            ccd_nodes[sname] = sorted(nodes + [jc[0] for jc in conf])
         if not added:
             break
         messages.append("CCD joint(s) detected from the residuals: " + ", ".join(added))
-        p2 = build(ao, jspec if use_jit else None)
+        p2 = build(jspec if use_jit else None)
         sres = run(p2, sres.X, (prob, sres), use_vce=bool(vce))
         prob = p2
     for sname in detect:
@@ -792,7 +773,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
             messages.append(f"CCD segments of {sname}: no joint found in the residuals")
     timings["ccd_detection"] = time.perf_counter() - t
     sres.iterations = n_it[0]
-    orders = {i: {"position_order": po[i], "attitude_order": ao[i],
+    orders = {i: {"position_order": po[i], "attitude_order": max(ax[i]),
                   "attitude_orders_rpy": list(ax[i]),
                   "ccd_segments": len(prob.cameras[sensors[i]].segments)} for i in ids}
     extra: dict[str, Any] = {"messages": messages}

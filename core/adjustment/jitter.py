@@ -141,7 +141,7 @@ def _periodogram(t: np.ndarray, y: np.ndarray, freqs: np.ndarray) -> np.ndarray:
     from scipy.signal import lombscargle
 
     ok = np.isfinite(y) & np.isfinite(t)
-    t, y = t[ok], y[ok] - np.mean(y[ok]) if np.any(ok) else y[ok]
+    t, y = t[ok], y[ok]
     if t.size < 10:
         return np.zeros(freqs.size)
     w = 1.0 / (8.0 * float(np.max(freqs)))

@@ -105,28 +105,36 @@ def write_gpkg(res: Any, path: str) -> str:
     return path
 
 
-def _residual_figure(res: Any, coord: str) -> Any:
-    ids = list(res.models)
+def _binned_figure(results: list[tuple[Any, str, str]], ids: list[str], coord: str) -> Any:
+    """Binned mean residuals (sample and line components, px) per image along the CCD line
+    (``coord="sample"``) or the flight line, one subplot per image; ``results``: (adjustment
+    result, line style, legend prefix) overlaid."""
     fig = new_figure(figsize=(9, 1.6 * len(ids) + 0.6))
-    r = res.residuals
-    used = ~r.rejected & (r.role != "check")
     for k, iid in enumerate(ids):
         ax = fig.add_subplot(len(ids), 1, k + 1)
-        m = (r.image_id == iid) & used
-        w, h = res.image_sizes.get(iid, (None, None))
-        x = r.sample[m] if coord == "sample" else r.line[m]
-        hi = float((w if coord == "sample" else h) or (np.max(x) if x.size else 1.0))
-        for comp, col, lab in ((r.sample_res, "tab:blue", "sample"),
-                               (r.line_res, "tab:red", "line")):
-            c, mean, cnt = binned_means(x, comp[m], 0.0, hi, N_BINS)
-            ax.plot(c, np.where(cnt > 0, mean, np.nan), color=col, marker=".", label=lab)
+        for rr, ls, prefix in results:
+            r = rr.residuals
+            m = (r.image_id == iid) & ~r.rejected & (r.role != "check")
+            w, h = rr.image_sizes.get(iid, (None, None))
+            x = r.sample[m] if coord == "sample" else r.line[m]
+            hi = float((w if coord == "sample" else h) or (np.max(x) if x.size else 1.0))
+            for comp, col, lab in ((r.sample_res, "tab:blue", "sample"),
+                                   (r.line_res, "tab:red", "line")):
+                c, mean, cnt = binned_means(x, comp[m], 0.0, hi, N_BINS)
+                ax.plot(c, np.where(cnt > 0, mean, np.nan), color=col, ls=ls, marker=".",
+                        label=prefix + lab)
         ax.axhline(0.0, color="0.6", lw=0.6)
         ax.set_ylabel(f"{iid}\npx", fontsize=7)
         ax.tick_params(labelsize=7)
         if k == 0:
-            ax.legend(fontsize=7, loc="upper right")
+            ax.legend(fontsize=7 if len(results) == 1 else 6, loc="upper right",
+                      ncol=len(results))
     fig.axes[-1].set_xlabel(f"{coord} (px)")
     return fig
+
+
+def _residual_figure(res: Any, coord: str) -> Any:
+    return _binned_figure([(res, "-", "")], list(res.models), coord)
 
 
 def _attitude_figure(res: Any) -> Any | None:
@@ -200,28 +208,8 @@ def _section(rep: HtmlReport, res: Any) -> None:
 def _comparison_figure(res: Any, other: Any, coord: str) -> Any:
     """Binned mean residuals of both models per image, overlaid (solid: ``res``, dashed:
     ``other``), along the CCD line (``coord="sample"``) or the flight line."""
-    ids = [i for i in res.models if i in other.models]
-    fig = new_figure(figsize=(9, 1.6 * len(ids) + 0.6))
-    for k, iid in enumerate(ids):
-        ax = fig.add_subplot(len(ids), 1, k + 1)
-        for rr, ls in ((res, "-"), (other, "--")):
-            r = rr.residuals
-            m = (r.image_id == iid) & ~r.rejected & (r.role != "check")
-            w, h = rr.image_sizes.get(iid, (None, None))
-            x = r.sample[m] if coord == "sample" else r.line[m]
-            hi = float((w if coord == "sample" else h) or (np.max(x) if x.size else 1.0))
-            for comp, col, lab in ((r.sample_res, "tab:blue", "sample"),
-                                   (r.line_res, "tab:red", "line")):
-                c, mean, cnt = binned_means(x, comp[m], 0.0, hi, N_BINS)
-                ax.plot(c, np.where(cnt > 0, mean, np.nan), color=col, ls=ls, marker=".",
-                        label=f"{rr.model} {lab}")
-        ax.axhline(0.0, color="0.6", lw=0.6)
-        ax.set_ylabel(f"{iid}\npx", fontsize=7)
-        ax.tick_params(labelsize=7)
-        if k == 0:
-            ax.legend(fontsize=6, loc="upper right", ncol=2)
-    fig.axes[-1].set_xlabel(f"{coord} (px)")
-    return fig
+    return _binned_figure([(res, "-", f"{res.model} "), (other, "--", f"{other.model} ")],
+                          [i for i in res.models if i in other.models], coord)
 
 
 def _comparison(rep: HtmlReport, res: Any, other: Any) -> None:

@@ -525,10 +525,13 @@ class EgsmProblem:
                                 other.off_jit[g] + (jo + 1) * 2 * na] * (other.sj / self.sj)
         return z
 
-    def own_parameters(self) -> np.ndarray:
-        """Number of parameters owned by each image (position + attitude), in image order."""
-        return np.array([3 * (im.pos_order + 1) + 3 * (im.att_order + 1)
-                         for im in self.imgs.values()], float)
+    def own_parameters(self, free: np.ndarray | None = None) -> np.ndarray:
+        """Number of parameters owned by each image (position + attitude), in image order;
+        with ``free`` (n_par bool, :class:`FixedParameters`) only the free ones."""
+        spans = [(im.off_pos, im.off_att + 3 * (im.att_order + 1)) for im in self.imgs.values()]
+        if free is None:
+            return np.array([b - a for a, b in spans], float)
+        return np.array([np.count_nonzero(free[a:b]) for a, b in spans], float)
 
     def subset(self, rows: np.ndarray) -> _Subset:
         """The same problem (same parameter layout) on the observation rows ``rows`` only;
@@ -703,8 +706,8 @@ class FixedParameters:
         out = []
         for li in self.problem.linearize(self.expand(z), X, jac):
             keep = self.free[li.gidx]
-            out.append(ImageLin(li.obs, li.r, None if li.J is None else li.J[:, :, keep],
-                                li.Jx, self.index[li.gidx[keep]]))
+            out.append(replace(li, J=None if li.J is None else li.J[:, :, keep],
+                               gidx=self.index[li.gidx[keep]]))
         return out
 
     def constraints(self) -> list[tuple[np.ndarray, np.ndarray, float]]:

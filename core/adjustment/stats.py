@@ -65,21 +65,6 @@ def image_residual_stats(
     return out
 
 
-def systematic_index(
-    coord: np.ndarray, res: np.ndarray, lo: float, hi: float, sigma: float, n_bins: int = 12
-) -> float:
-    """Chi-square per degree of freedom of the bin means of ``res`` (n, 2) along ``coord``
-    (1 = only noise; larger = systematic error left)."""
-    chi = 0.0
-    dof = 0
-    for k in range(2):
-        _, mean, cnt = binned_means(coord, res[:, k], lo, hi, n_bins)
-        ok = cnt > 3
-        chi += float(np.sum(cnt[ok] * mean[ok] ** 2)) / max(sigma, 1e-12) ** 2
-        dof += int(ok.sum())
-    return chi / max(dof, 1)
-
-
 def axis_systematic_index(
     line: np.ndarray, sample: np.ndarray, res: np.ndarray, height: float, width: float,
     sigma: float, n_bins: int = 12,
@@ -96,15 +81,12 @@ def axis_systematic_index(
     r = np.asarray(res, float).reshape(-1, 2)
     s2 = max(float(sigma), 1e-12) ** 2
     q = (2.0 * np.asarray(sample, float) - width) / max(width, 1.0)
-    out = []
-    for v, scale in ((r[:, 0], 1.0), (r[:, 1], 1.0), (q * r[:, 1], None)):
+
+    def index(v: np.ndarray, var: np.ndarray) -> float:  # var: per-bin variance / sigma^2
         _, mean, cnt = binned_means(line, v, 0.0, height, n_bins)
-        if scale is None:  # var(q r) = sigma^2 mean(q^2) per bin
-            _, q2, _ = binned_means(line, q * q, 0.0, height, n_bins)
-            scale = q2
-        ok = cnt > 3
-        sc = np.asarray(scale, float) * np.ones(n_bins)
-        ok &= sc > 1e-6
-        chi = float(np.sum(cnt[ok] * mean[ok] ** 2 / sc[ok])) / s2
-        out.append(chi / max(int(ok.sum()), 1))
-    return out[0], out[1], out[2]
+        ok = (cnt > 3) & (var > 1e-6)
+        return float(np.sum(cnt[ok] * mean[ok] ** 2 / var[ok])) / s2 / max(int(ok.sum()), 1)
+
+    ones = np.ones(n_bins)
+    _, q2, _ = binned_means(line, q * q, 0.0, height, n_bins)  # var(q r) = sigma^2 mean(q^2)
+    return index(r[:, 0], ones), index(r[:, 1], ones), index(q * r[:, 1], q2)
