@@ -69,7 +69,7 @@ HO_HEAD = ["| held-out (10%, >= 3 views) | evaluated pts / errors (weak geometry
            "reference median |", "|---|---|---|---|---|---|---|---|"]
 
 
-def _held_out_rows(blk, model: str, compare: dict, **kw) -> str:
+def _held_out_rows(blk, model: str, compare: dict, label: str = "", **kw) -> str:
     meds, raw_meds, ref_meds = [], [], []
     first = None
     t = time.perf_counter()
@@ -83,7 +83,7 @@ def _held_out_rows(blk, model: str, compare: dict, **kw) -> str:
     dt = time.perf_counter() - t
     ref = (f"{first.baseline['reference'].median:.3f} (mean {np.mean(ref_meds):.3f})"
            if ref_meds else "")
-    return (f"| {model} ({dt:.0f} s for 5 seeds) | {first.n_evaluated_points} / "
+    return (f"| {model}{label} ({dt:.0f} s for 5 seeds) | {first.n_evaluated_points} / "
             f"{first.stats.n} ({first.n_weak_geometry}) | {first.stats.median:.3f} | "
             f"{first.stats.rms:.3f} | {first.stats.p90:.3f} | "
             f"{np.mean(meds):.3f} (+- {np.std(meds):.3f}) | "
@@ -119,9 +119,11 @@ def _jax() -> list[str]:
     e_ref, _ = tie_residuals(ref.rpcs, blk)
     out.append(_row("reference RPCs, re-triangulated", error_stats(e_ref)))
     cases = [("rfm-affine full, robust", "rfm-affine", {}),
+             ("rfm-affine full, robust + Huber weights", "rfm-affine", {"robust": "huber"}),
              ("rfm-affine full, not robust", "rfm-affine", {"robust": False}),
              ("rfm-affine shift, robust", "rfm-affine", {"affine": "shift"}),
              ("egsm self-calibration (defaults)", "egsm", {}),
+             ("egsm self-calibration, Huber weights", "egsm", {"robust": "huber"}),
              ("egsm, attitude order 2, no AP", "egsm",
               {"attitude_order": 2, "ccd_segments": "none", "pass_shared": False})]
     for name, model, kw in cases:
@@ -138,6 +140,7 @@ def _jax() -> list[str]:
     out += ["", *HO_HEAD]
     comp = {"raw RPC": raw, "reference": ref.rpcs}
     out.append(_held_out_rows(blk, "rfm-affine", comp))
+    out.append(_held_out_rows(blk, "rfm-affine", comp, ", Huber weights", robust="huber"))
     out.append(_held_out_rows(blk, "egsm", comp))
     out.append("")
     return out
@@ -159,6 +162,8 @@ def _skysat(aoi: str) -> list[str]:
     e_raw, _ = tie_residuals(raw, blk)
     out.append(_row("raw RPC, re-triangulated", error_stats(e_raw)))
     for name, model, kw in (("rfm-affine full, robust", "rfm-affine", {}),
+                            ("rfm-affine full, robust + Huber weights", "rfm-affine",
+                             {"robust": "huber"}),
                             ("rfm-affine full, not robust", "rfm-affine", {"robust": False}),
                             ("rfm-affine shift, robust", "rfm-affine", {"affine": "shift"})):
         res, dt, sa, si = _adjust(blk, model, **kw)
@@ -182,7 +187,9 @@ def run() -> str:
         "Tie-point reprojection residual norms (px) of every observation; the points "
         "triangulated with the models of each row; no GCPs (free network: the datum is the raw "
         "RPCs' through the affine pseudo-observations). Targets (issue 5): WV3 median <= 0.12 "
-        "px (reference 0.14, raw 1.46), held-out median ~0.30 px or better.", ""]
+        "px (reference 0.14, raw 1.46), held-out median ~0.30 px or better. Huber weights "
+        "(`robust=\"huber\"`, k = 2 robust sigmas on the standardised 2-D residual, sigma0 "
+        "corrected for the weights): matched tie points have heavier tails than a Gaussian.", ""]
     out += _jax()
     for aoi in SKY_AOIS:
         if (SKY / aoi / "tiepoints.csv").is_file():

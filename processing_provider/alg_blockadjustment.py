@@ -82,6 +82,7 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
     CONTROL = "CONTROL"
     USE_DEM = "USE_DEM"
     ROBUST = "ROBUST"
+    HUBER = "HUBER"
     VARIANCE_COMPONENTS = "VARIANCE_COMPONENTS"
     COMPARE = "COMPARE"
     OUTPUT_FOLDER = "OUTPUT_FOLDER"
@@ -241,6 +242,9 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         adv.append(QgsProcessingParameterBoolean(
             self.ROBUST, self.tr("Reject gross errors"), defaultValue=True))
         adv.append(QgsProcessingParameterBoolean(
+            self.HUBER, self.tr("Also down-weight large residuals (Huber; for matched tie "
+                                "points)"), defaultValue=False))
+        adv.append(QgsProcessingParameterBoolean(
             self.VARIANCE_COMPONENTS, self.tr("Variance components per image"),
             defaultValue=True))
         adv.append(QgsProcessingParameterBoolean(
@@ -307,7 +311,9 @@ class BlockAdjustmentAlgorithm(EgsmAlgorithm):
         ctrl_txt = self.parameterAsString(parameters, self.CONTROL, context) or ""
         control = [c.strip() for c in ctrl_txt.split(",") if c.strip()] or None
         use_dem = self.parameterAsBool(parameters, self.USE_DEM, context)
-        robust = self.parameterAsBool(parameters, self.ROBUST, context)
+        robust: bool | str = self.parameterAsBool(parameters, self.ROBUST, context)
+        if robust and self.parameterAsBool(parameters, self.HUBER, context):
+            robust = "huber"
         vce = self.parameterAsBool(parameters, self.VARIANCE_COMPONENTS, context)
         compare = self.parameterAsBool(parameters, self.COMPARE, context)
         sweep_txt = self.parameterAsString(parameters, self.GCP_SWEEP, context) or ""

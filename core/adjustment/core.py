@@ -116,6 +116,9 @@ class AdjustmentResult:
     options: dict[str, Any] = field(default_factory=dict)
     variance_components: dict[str, dict[str, float]] = field(default_factory=dict)
     jitter_scan: list[dict[str, float]] = field(default_factory=list)
+    #: per jitter (frequency, axis) term: the cost of dropping it (sigma0^2) and whether it was
+    #: kept (:func:`.jitter.select_axes`)
+    jitter_axes: list[dict[str, Any]] = field(default_factory=list)
     ccd_nodes: dict[str, list[float]] = field(default_factory=dict)
     #: control points failing the (Bonferroni) misfit test: id -> statistic / threshold (> 1);
     #: reported only (control observations are never rejected by the tie-point rule)
@@ -226,7 +229,7 @@ def adjust_block(
     jitter_frequencies: dict[str, list[float]] | list[float] | None = None,
     sigmas: dict[str, float] | None = None,
     dem: Any = None,
-    robust: bool = True,
+    robust: bool | str = True,
     max_iter: int = 30,
     max_attitude_order: int = 12,
     feedback: Feedback | None = None,
@@ -267,7 +270,10 @@ def adjust_block(
             affine_shift_px 100, affine_linear_px 10). ``points.csv`` sigmas win for GCPs.
         dem: height source / DEM path (WGS84 ellipsoidal) constraining tie-point heights (the
             block's ``dem.tif`` with ``dem=True``), or None.
-        robust: reject gross observation errors (reported in ``residuals.rejected``).
+        robust: reject gross observation errors (reported in ``residuals.rejected``): True /
+            "reject" (data snooping, :mod:`.solver`), "huber" (the same, and the kept
+            observations beyond ``HUBER_K`` = 2 robust sigmas down-weighted: for matched tie
+            points, whose errors have heavier tails than a Gaussian), or False.
         max_iter: Gauss-Newton iterations per solve.
         feedback: progress / cancel.
         variance_components: estimate a variance component per image (weights ``p_i =
@@ -287,6 +293,7 @@ def adjust_block(
     t_start = time.perf_counter()
     if model not in MODELS:
         raise InputError(f"adjust_block: model {model!r}; choose one of {MODELS}.")
+    _robust_kw(robust)  # validates
     if affine not in ("full", "shift"):
         raise InputError(f"adjust_block: affine {affine!r}; choose full or shift.")
     sig = {**DEFAULT_SIGMAS, **(sigmas or {})}
@@ -410,7 +417,8 @@ def adjust_block(
         messages=list(blk.messages) + extra.get("messages", []), history=sres.history,
         timings=timings, options=opts,
         variance_components=extra.get("variance_components", {}),
-        jitter_scan=extra.get("jitter_scan", []), ccd_nodes=extra.get("ccd_nodes", {}),
+        jitter_scan=extra.get("jitter_scan", []), jitter_axes=extra.get("jitter_axes", []),
+        ccd_nodes=extra.get("ccd_nodes", {}),
         suspicious_control=suspicious)
     if compare:
         other_model = "rfm-affine" if model == "egsm" else "egsm"
@@ -507,7 +515,8 @@ def _run_rfm(blk, affine, sig, obs_point, obs_w, priors, hsrc, role, first, h0, 
     idx = {iid: k for k, iid in enumerate(ids)}
     vg = np.array([idx.get(i, -1) for i in blk.obs_image]) if vce else None
     sres = solve(prob, X0, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w,
-                 tie_mask=role == "tie", robust=robust, max_iter=max_iter, feedback=fb.scaled(
+                 tie_mask=role == "tie", **_robust_kw(robust), max_iter=max_iter,
+                 feedback=fb.scaled(
                      5, 95), raise_on_failure=False, vce_groups=vg,
                  vce_local_params=np.full(len(ids), float(prob.n_loc)) if vce else None)
     timings["solve"] = time.perf_counter() - t
@@ -616,6 +625,11 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         for sname in ap_off:
             k0 = p.off_ap[sname]
             free[k0:k0 + len(p.cameras[sname].segments) * 2 * (p.ap_order + 1)] = False
+        # pass-shared jitter terms on axes their frequency does not act on (jt.select_axes)
+        for g, terms in p.jitter.dropped.items():
+            for j, a in terms:
+                for sc in (0, 1):
+                    free[p.off_jit[g] + p.jitter.term_index(g, j, sc, a)] = False
         p.free = free  # type: ignore[attr-defined]
         return p
 
@@ -636,7 +650,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         r = solve(fp, X_, obs_point, obs_w, priors, dem=hsrc, dem_weight=dem_w, tie_mask=tie,
                   max_iter=iters, z0=None if z0 is None else fp.reduce(z0), rejected0=rej0,
                   feedback=fbk, raise_on_failure=False, vce_groups=vg, vce_local_params=own,
-                  **{"robust": robust, **kw})
+                  **{**_robust_kw(robust), **kw})
         r.z = fp.expand(r.z)
         n_it[0] += r.iterations
         timings["solve"] = timings.get("solve", 0.0) + time.perf_counter() - t_s
@@ -659,6 +673,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     t = time.perf_counter()
     jspec = given
     jit_table: list[dict[str, float]] = []
+    axis_table: list[dict[str, Any]] = []
     if use_jit and given is None:
         state = {"prob": prob, "sres": sres}
         span = max(float(np.ptp(np.concatenate([models[i].line_time(
@@ -698,6 +713,25 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         else:
             use_jit = False
             messages.append("pass-shared jitter: no significant frequency found")
+    # -- the axes each frequency acts on -------------------------------------------------------
+    if use_jit and jspec is not None:
+        fb.check_cancel()
+        if prob.jitter.frequencies != jspec.frequencies or prob.jitter.dropped:
+            p = build(jspec)
+            sres = run(p, sres.X, (prob, sres))
+            prob = p
+        base_prob, base_res = prob, sres
+
+        def cost_spec(spec: JitterSpec) -> float:
+            fb.check_cancel()
+            r = run(build(spec), base_res.X, (base_prob, base_res), iters=1, robust=False,
+                    predict_only=True)
+            return float(r.cost)
+
+        jspec, msgs, axis_table = jt.select_axes(cost_spec, jspec, float(sres.sigma0))
+        messages.extend(msgs)
+        if jspec.dropped and any(jspec.dropped.values()):
+            first_is_final = False  # re-solved with the kept terms below
     timings["jitter_search"] = time.perf_counter() - t
     # -- adaptive orders and the final (variance-component) solve --------------------------------
     t = time.perf_counter()
@@ -780,9 +814,25 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
     if use_jit and jspec is not None:
         extra["jitter"] = jt.describe(prob, sres.z)
     extra["jitter_scan"] = jit_table
+    extra["jitter_axes"] = axis_table
     extra["variance_components"] = _vce_table(sres, ids)
     extra["ccd_nodes"] = {s: list(v) for s, v in ccd_nodes.items()}
     return sres, prob.adjusted_models(sres.z), models, orders, prob, extra
+
+
+#: Huber threshold (robust sigmas) of ``robust="huber"``.
+HUBER_K = 2.0
+
+
+def _robust_kw(robust: bool | str) -> dict[str, Any]:
+    """Solver options of the ``robust`` choice of :func:`adjust_block`."""
+    if robust in (True, "reject"):
+        return {"robust": True, "huber_k": None}
+    if robust == "huber":
+        return {"robust": True, "huber_k": HUBER_K}
+    if robust in (False, "none"):
+        return {"robust": False, "huber_k": None}
+    raise InputError(f"adjust_block: robust {robust!r}; choose True/'reject', 'huber' or False.")
 
 
 def _vce_table(sres: Any, ids: list[str]) -> dict[str, dict[str, float]]:

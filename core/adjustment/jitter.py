@@ -28,6 +28,8 @@ from ..conventions import GM_EARTH, J2_EARTH, OMEGA_EARTH, WGS84_A
 
 #: Frequency search range (Hz) and the most frequencies per pass.
 F_MIN, F_MAX, MAX_TERMS = 0.05, 5.0, 3
+#: Cost (sigma0^2) a (frequency, axis) term must be worth to stay (:func:`select_axes`).
+AXIS_MIN_GAIN = 15.0
 
 
 #: WGS84 gravitational parameter (m^3/s^2): the Kepler rate of the common pass time axis.
@@ -165,14 +167,63 @@ def describe(prob: Any, z: np.ndarray) -> dict[str, Any]:
         k0 = prob.off_jit[g]
         c = (z[k0:k0 + len(freqs) * 2 * na] * prob.sj).reshape(len(freqs), 2, na)
         terms = []
+        dropped = prob.jitter.dropped.get(g, set())
         for j, f in enumerate(freqs):
             for k, ax in enumerate(prob.jitter.axes):
+                if (j, ax) in dropped:
+                    continue
                 a, b = float(c[j, 0, k]), float(c[j, 1, k])
                 terms.append({"frequency_hz": float(f), "axis": ("roll", "pitch", "yaw")[ax],
                               "amplitude_rad": math.hypot(a, b),
                               "phase_rad": math.atan2(b, a), "sin_rad": a, "cos_rad": b})
         out[g] = terms
     return out
+
+
+def select_axes(cost_of: Any, spec: Any, sigma0: float, *, min_gain: float | None = None
+                ) -> tuple[Any, list[str], list[dict[str, Any]]]:
+    """The body axes each pass-shared jitter frequency acts on.
+
+    A frequency enters with sine/cosine terms on roll, pitch and yaw; a real platform
+    oscillation acts on one or two of them. The others cost the block little in fit but are not
+    free of harm: a frequency whose period nearly divides the time between the views of a
+    ground point (ZY-3: 29.45 s, 5.89 periods of 0.2 Hz) is seen only weakly by the tie points,
+    and on an axis it does not act on its terms then follow the image noise of the GCPs (a
+    smooth deformation of the pass that only they pin down). Each (frequency, axis) term is
+    scored by the cost of the adjustment without it (``cost_of(spec)``: the predicted cost of
+    one Gauss-Newton step from the current solution, like the frequency search); it is kept when
+    dropping it raises the cost by at least ``min_gain`` sigma0^2 (its 2 coefficients are worth
+    ~2 sigma0^2 on noise alone; chi2(2) exceeds 13.8 with probability 1e-3); every frequency
+    keeps at least its strongest axis (``min_gain`` None: :data:`AXIS_MIN_GAIN`). The same axes
+    for every pass (one platform).
+
+    Returns (spec with the dropped terms, messages, table rows {frequency_hz, axis, gain}).
+    """
+    names = ("roll", "pitch", "yaw")
+    min_gain = AXIS_MIN_GAIN if min_gain is None else float(min_gain)
+    s2 = max(sigma0, 1e-12) ** 2
+    c_full = cost_of(spec)
+    n_f = max((len(f) for f in spec.frequencies.values()), default=0)
+    ref = next(iter(spec.frequencies.values()), [])
+    gains: dict[tuple[int, int], float] = {}
+    for j in range(n_f):
+        for a in spec.axes:
+            gains[(j, a)] = (cost_of(spec.without({(j, a)})) - c_full) / s2
+    drop = {k for k, g in gains.items() if g < min_gain}
+    for j in range(n_f):  # a frequency keeps its strongest axis
+        if all((j, a) in drop for a in spec.axes):
+            drop.discard(max(((j, a) for a in spec.axes), key=lambda k: gains[k]))
+    table = [{"frequency_hz": float(ref[j]) if j < len(ref) else math.nan,
+              "axis": names[a], "gain": float(g), "kept": (j, a) not in drop}
+             for (j, a), g in gains.items()]
+    msgs = []
+    for j in range(n_f):
+        kept = [names[a] for a in spec.axes if (j, a) not in drop]
+        f = f"{ref[j]:.4f} Hz" if j < len(ref) else f"term {j + 1}"
+        msgs.append(f"pass-shared jitter {f} acts on {'/'.join(kept)} (cost of dropping: "
+                    + ", ".join(f"{names[a]} {gains[(j, a)]:.0f}" for a in spec.axes)
+                    + f" sigma0^2; kept from {min_gain:.0f})")
+    return (spec.without(drop) if drop else spec), msgs, table
 
 
 def residual_spectrum(sres: Any, blk: Any, models: dict[str, Any],

@@ -115,10 +115,29 @@ def resegment(camera: Camera, nodes: list[float]) -> Camera:
 
 @dataclass
 class JitterSpec:
-    """Pass-shared jitter: frequencies (Hz) per pass id (body-frame roll/pitch/yaw terms)."""
+    """Pass-shared jitter: frequencies (Hz) per pass id (body-frame roll/pitch/yaw terms).
+
+    ``dropped``: per pass id, the (frequency index, axis) terms held at zero (the axes a
+    frequency does not act on, :func:`.jitter.select_axes`); the problem keeps their columns,
+    the adjustment fixes them (:class:`FixedParameters`).
+    """
 
     frequencies: dict[str, list[float]] = field(default_factory=dict)
     axes: tuple[int, ...] = (0, 1, 2)
+    dropped: dict[str, set[tuple[int, int]]] = field(default_factory=dict)
+
+    def without(self, terms: set[tuple[int, int]]) -> JitterSpec:
+        """The same spec with ``terms`` (frequency index, axis) dropped in every pass."""
+        return JitterSpec({g: list(f) for g, f in self.frequencies.items()}, self.axes,
+                          {g: set(self.dropped.get(g, set())) | {
+                              (j, a) for j, a in terms if j < len(f)}
+                           for g, f in self.frequencies.items()})
+
+    def term_index(self, key: str, j: int, sc: int, axis: int) -> int:
+        """Offset of a coefficient (frequency ``j``, sine 0 / cosine 1, body ``axis``) in the
+        pass block of ``key``."""
+        na = len(self.axes)
+        return j * 2 * na + sc * na + self.axes.index(axis)
 
 
 @dataclass

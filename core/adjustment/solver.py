@@ -767,6 +767,7 @@ def solve(
     tie_mask: np.ndarray | None = None,
     robust: bool = True,
     reject_k: float = 4.3,
+    huber_k: float | None = None,
     max_iter: int = 30,
     tol: float = 2e-5,
     ftol: float = 1e-6,
@@ -790,6 +791,8 @@ def solve(
         priors: control-point priors (ECEF target, ENU weights).
         dem, dem_weight: height source constraining the tie points' heights (``tie_mask``).
         robust: reject gross errors (module docstring); reject_k: threshold in robust sigmas.
+        huber_k: with ``robust``, also down-weight the kept observations whose standardised
+            residual exceeds ``huber_k`` robust sigmas (Huber weights, module docstring).
         max_iter: most accepted Gauss-Newton / LM steps.
         tol: parameter step (scaled units) below which (with point steps < 0.1 mm) the
             solution has converged; ftol: relative cost change / predicted reduction likewise.
@@ -830,6 +833,8 @@ def solve(
     factors = None if vce_groups is None else np.ones(n_groups_vce)
     vce_rounds = 0
     obs_w_eff = obs_w.astype(float).copy()
+    w_base = obs_w_eff.copy()  # obs_w times the variance factors (no Huber weights)
+    hub = np.ones(n_obs)  # Huber weights of the kept observations (huber_k)
     hist: list[dict[str, float]] = []
     pairs: _Pairs | None = None
     all_pairs: _Pairs | None = None  # over every observation (filtered per active set)
@@ -920,13 +925,20 @@ def solve(
             s = st["res"]
             ok = (st["active"] | (rejected & np.all(np.isfinite(s), axis=1))) & ~gcp_obs
             red_o, dof_o, _ = _obs_redundancy(problem, sysm, st, C, wc, obs_point, n_views)
-            u = _standardised(s, obs_w_eff, red_o, dof_o, st["active"])
+            u = _standardised(s, w_base, red_o, dof_o, st["active"])
             s2 = _robust_scale2(u, dof_o, st["active"] & ~gcp_obs)
             # (floor: 0.01 px at sigma_ref, so that noise-free data keep their observations)
             s2 = max(s2, 1e-4)
             new_rej = (u > s2 * _chi2_isf(alpha, dof_o)) & ok
             n_change = int(np.count_nonzero(new_rej != rejected))
             rounds += 1
+            if huber_k is not None:
+                t = np.sqrt(np.maximum(u, 0.0) / s2)
+                h_new = np.where(ok & (t > huber_k), huber_k / np.maximum(t, 1e-12), 1.0)
+                if np.max(np.abs(h_new - hub)) > 0.02:
+                    n_change = max(n_change, 1)
+                hub = h_new
+                obs_w_eff = w_base * hub
             if n_change:
                 rejected = new_rej
                 st = weigh(st, z, X)
@@ -947,7 +959,8 @@ def solve(
             vce_rounds += 1
             if np.max(np.abs(f_new / factors - 1.0)) > 0.02:
                 factors = f_new
-                obs_w_eff = obs_w * factors[vce_groups]
+                w_base = obs_w * factors[vce_groups]
+                obs_w_eff = w_base * hub
                 st = weigh(st, z, X)
                 hist[-1]["vce_round"] = vce_rounds
                 continue
@@ -970,6 +983,14 @@ def solve(
     # both: a weak prior keeps almost all of its redundancy but, its sigma being generous,
     # contributes almost nothing to v^T P v, which would bias sigma0 low.
     red = max(red_img, 1.0)
+    if huber_k is not None and np.any(hub < 1.0):
+        # Huber weights shrink v^T P v under the model by E[h t^2] / E[t^2] (t^2 ~ chi2(d)):
+        # divide it out so that sigma0 stays the scale of the observations
+        sel = active & (red_o > 0)
+        c = {d: _huber_shrink(huber_k, d) for d in np.unique(dof_o[sel])}
+        shrink = (float(np.sum(red_o[sel] * np.vectorize(c.get)(dof_o[sel])))
+                  / max(float(np.sum(red_o[sel])), 1e-12)) if np.any(sel) else 1.0
+        red *= shrink
     sigma0 = math.sqrt(vtpv / red)
     suspicious = _suspicious_control(r0, w, st["dE"], priors, has_prior, obs_point, red_o,
                                      dof_o, active, gcp_obs, sigma0 ** 2)
@@ -1093,6 +1114,17 @@ def _standardised(res: np.ndarray, w: np.ndarray, red_o: np.ndarray, dof: np.nda
     r0 = np.where(np.isfinite(res), res, np.inf)
     v2 = w * np.sum(r0 ** 2, axis=1)
     return np.where(red_o > 1e-6, dof * v2 / np.maximum(red_o, 1e-6), 0.0)
+
+
+def _huber_shrink(k: float, dof: float) -> float:
+    """``E[h(t) t^2] / E[t^2]`` for ``t^2 ~ chi2(dof)``, ``h = min(1, k / t)``."""
+    from scipy import integrate
+    from scipy.stats import chi2
+
+    k2 = k * k
+    inner = integrate.quad(lambda x: x * chi2.pdf(x, dof), 0.0, k2)[0]
+    outer = integrate.quad(lambda x: k * math.sqrt(x) * chi2.pdf(x, dof), k2, np.inf)[0]
+    return (inner + outer) / float(dof)
 
 
 def _robust_scale2(u: np.ndarray, dof: np.ndarray, sel: np.ndarray) -> float:

@@ -27,11 +27,33 @@ def test_pass_shared_given_frequencies_close_to_truth(sim):
     per_image = adjust_block(sim, "egsm", dem=True, pass_shared=False)
     shared = adjust_block(sim, "egsm", dem=True, pass_shared=True, jitter_frequencies=[0.6, 0.2])
     e_img, e_sh = truth_rms(sim, per_image.models), truth_rms(sim, shared.models)
-    # the issue's target is 0.10 px; the floor of this block is the image noise of its 20 GCPs
-    # (the datum), ~0.1 px: allow 10 % over it, and require a clear gain over the paper model
-    assert e_sh < 0.11, e_sh
+    # the issue's target: 0.10 px (the floor of this block is the image noise of its 20 GCPs,
+    # test_pass_shared_floor_is_the_gcp_measurement_noise), and a clear gain over the paper model
+    assert e_sh < 0.10, e_sh
     assert e_sh < 0.7 * e_img, (e_sh, e_img)
     assert abs(shared.sigma0 - NOISE) / NOISE < 0.05
+    # each frequency acts on the axis the simulator gave it (roll 0.6 Hz, pitch 0.2 Hz)
+    kept = {(a["frequency_hz"], a["axis"]) for a in shared.jitter_axes if a["kept"]}
+    assert kept == {(0.6, "roll"), (0.2, "pitch")}, shared.jitter_axes
+    terms = {(t["frequency_hz"], t["axis"]) for ts in shared.jitter.values() for t in ts}
+    assert terms == kept
+    # the simulated amplitudes: 1 px roll, 0.3 px pitch (nadir focal length 242,857 px)
+    amp = {(t["frequency_hz"], t["axis"]): t["amplitude_rad"] * 242_857.0
+           for ts in shared.jitter.values() for t in ts}
+    assert amp[(0.6, "roll")] == pytest.approx(1.0, abs=0.05), amp
+    assert amp[(0.2, "pitch")] == pytest.approx(0.3, abs=0.1), amp
+
+
+def test_jitter_axes_selection_beats_every_axis(sim, monkeypatch):
+    """Terms on axes a frequency does not act on follow the GCP noise (0.2 Hz is seen weakly
+    by the tie points: its period nearly divides the 29.45 s between the views)."""
+    from egsm.core.adjustment import jitter as jt
+
+    sel = adjust_block(sim, "egsm", dem=True, jitter_frequencies=[0.6, 0.2])
+    monkeypatch.setattr(jt, "AXIS_MIN_GAIN", -np.inf)
+    every = adjust_block(sim, "egsm", dem=True, jitter_frequencies=[0.6, 0.2])
+    assert all(a["kept"] for a in every.jitter_axes) and len(every.jitter_axes) == 6
+    assert truth_rms(sim, sel.models) < 0.95 * truth_rms(sim, every.models)
 
 
 def test_pass_shared_auto_finds_the_roll_jitter(sim):

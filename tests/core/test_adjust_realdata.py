@@ -264,6 +264,25 @@ def test_worldview3_rfm_affine_beats_published_adjustment(jax, ref):
 
 
 @needs_jax
+def test_worldview3_huber_weights(jax):
+    """Matched tie points have heavier tails than a Gaussian: with Huber weights (k = 2 robust
+    sigmas) the bulk is fitted tighter (issue 5: median <= 0.12 px, strictly) and the
+    held-out error of left-out points is unchanged (no over-fitting)."""
+    res = adjust_block(jax, "rfm-affine", robust="huber")
+    assert res.converged
+    r = res.residuals
+    e_all = np.hypot(r.sample_res, r.line_res)
+    base = adjust_block(jax, "rfm-affine")
+    e_base = np.hypot(base.residuals.sample_res, base.residuals.line_res)
+    assert np.median(e_all) <= 0.12, np.median(e_all)
+    assert np.median(e_all) < np.median(e_base)
+    assert np.mean(r.rejected) < 0.06
+    ho_h = held_out_evaluation(jax, fraction=0.1, seed=1, robust="huber")
+    ho_r = held_out_evaluation(jax, fraction=0.1, seed=1)
+    assert ho_h.stats.median < 1.03 * ho_r.stats.median, (ho_h.stats.median, ho_r.stats.median)
+
+
+@needs_jax
 def test_worldview3_held_out(jax, ref):
     raw = {im.image_id: im.rpc for im in jax.images}
     ho = held_out_evaluation(jax, fraction=0.1, seed=0, compare={"raw": raw,

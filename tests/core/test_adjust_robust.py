@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from egsm.core.adjustment import Block, adjust_block
+from egsm.core.errors import InputError
 from egsm.core.simulate import simulate_block
 
 NOISE = 0.3
@@ -38,6 +39,29 @@ def test_sigma0_counts_the_redundancy_of_the_image_observations():
     s0 = [adjust_block(s, "egsm", dem=True, pass_shared=False, attitude_order=8).sigma0
           for s in sims]
     assert abs(np.mean(s0) - NOISE) / NOISE < 0.04, s0
+
+
+def test_huber_weights_keep_sigma0_and_accuracy_on_gaussian_noise():
+    """robust="huber": on Gaussian noise the down-weighting shrinks v^T P v by a known factor
+    (chi2 expectation, 4 % in sigma at k = 2 for 2-D residuals) that sigma0 divides out; the
+    models stay as close to the truth as with rejection alone."""
+    sim = simulate_block("zy3", None, seed=3, n_tie=600, noise_px=NOISE, outlier_fraction=0.02)
+    rej = adjust_block(sim, "egsm", dem=True, pass_shared=False)
+    hub = adjust_block(sim, "egsm", dem=True, pass_shared=False, robust="huber")
+    assert hub.converged and hub.options["robust"] == "huber"
+    assert abs(hub.sigma0 - rej.sigma0) / rej.sigma0 < 0.025, (hub.sigma0, rej.sigma0)
+    assert abs(hub.sigma0 - NOISE) / NOISE < 0.05
+    assert sim.truth_rms(hub.models) < 1.1 * sim.truth_rms(rej.models)
+    out = sim.observations.outlier
+    assert out.sum() > 30
+    key = {(p, i): k for k, (p, i) in enumerate(zip(hub.residuals.point_id,
+                                                     hub.residuals.image_id, strict=True))}
+    rows = [key[(p, i)] for p, i in zip(sim.observations.point_id[out],
+                                        sim.observations.image_id[out], strict=True)
+            if (p, i) in key]
+    assert np.mean(hub.residuals.rejected[rows]) > 0.85
+    with pytest.raises(InputError, match="robust"):
+        adjust_block(sim, "egsm", robust="tukey")
 
 
 @pytest.fixture(scope="module")

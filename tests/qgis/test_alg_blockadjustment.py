@@ -99,3 +99,13 @@ def test_result_layers_load_styled(processing, provider, block_dir, tmp_path):
         assert res["SIGMA0"] > 0
     finally:
         project.removeMapLayers([lyr.id() for lyr in new.values()])
+
+
+def test_huber_option_reaches_the_adjustment(processing, provider, block_dir, tmp_path):
+    base = {"BLOCK": block_dir, "MODEL": 1}
+    plain = processing.run(ALG, {**base, "OUTPUT_FOLDER": str(tmp_path / "plain")})
+    hub = processing.run(ALG, {**base, "HUBER": True, "OUTPUT_FOLDER": str(tmp_path / "hub")})
+    # the RFM affine model leaves the jitter in the residuals (heavy tails): Huber weights
+    # change the solution and its sigma0 (corrected for the weights, so of the same size)
+    assert hub["SIGMA0"] != pytest.approx(plain["SIGMA0"], rel=1e-4)
+    assert 0.7 * plain["SIGMA0"] < hub["SIGMA0"] < 1.1 * plain["SIGMA0"]
