@@ -28,6 +28,9 @@ from ..conventions import GM_EARTH, J2_EARTH, OMEGA_EARTH, WGS84_A
 
 #: Frequency search range (Hz) and the most frequencies per pass.
 F_MIN, F_MAX, MAX_TERMS = 0.05, 5.0, 3
+#: Below this relative cost margin a term is ambiguous: WIDE_CAND spectral maxima per peak,
+#: each refined (:func:`search_frequencies`).
+WIDE_MARGIN, WIDE_CAND = 5e-3, 10
 #: Cost (sigma0^2) a (frequency, axis) term must be worth to stay (:func:`select_axes`).
 AXIS_MIN_GAIN = 15.0
 
@@ -296,23 +299,45 @@ def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: flo
             cand.extend(np.arange(f_min, f_low, fringe_hz / 3.0).tolist())
         cand = sorted(c for c in set(cand) if all(abs(c - f) > fringe_hz_or(df) for f in found))
         costs = {f: cost_of(found + [f]) for f in cand}
-        ranked = sorted(costs.items(), key=lambda kv: kv[1])
-        f_best, c_best = ranked[0]
-        # refine: parabola through a quarter-fringe grid around the best
         h = 2.0 * df
-        cm, cp = cost_of(found + [f_best - h]), cost_of(found + [f_best + h])
-        den = cm - 2.0 * c_best + cp
-        if den > 0:
-            shift = 0.5 * h * (cm - cp) / den
-            if abs(shift) < h:
-                f_ref = f_best + shift
-                c_ref = cost_of(found + [f_ref])
-                if c_ref < c_best:
-                    f_best, c_best = f_ref, c_ref
-        # runner-up: the best candidate on another fringe (more than half a fringe away)
-        others = [kv for kv in ranked if abs(kv[0] - f_best) > fringe_hz_or(df)]
-        f_next = others[0][0] if others else math.nan
-        margin = (others[0][1] - c_best) / max(c_best, 1e-300) if others else math.inf
+
+        def refine(f0: float) -> None:
+            """Parabola through f0 +- h (a quarter fringe): the spectrum's local maxima can
+            sit a few mHz off the cost's, and a cost fringe is only ~1 / (pass span) wide."""
+            c0 = costs[f0]
+            cm, cp = cost_of(found + [f0 - h]), cost_of(found + [f0 + h])
+            costs[f0 - h], costs[f0 + h] = cm, cp
+            den = cm - 2.0 * c0 + cp
+            if den > 0:
+                shift = 0.5 * h * (cm - cp) / den
+                if abs(shift) < h:
+                    costs[f0 + shift] = cost_of(found + [f0 + shift])
+
+        def best_and_margin() -> tuple[float, float, float, float]:
+            ranked_ = sorted(costs.items(), key=lambda kv: kv[1])
+            fb_, cb_ = ranked_[0]
+            # runner-up: the best candidate on another fringe (more than half a fringe away)
+            others_ = [kv for kv in ranked_ if abs(kv[0] - fb_) > fringe_hz_or(df)]
+            fn_ = others_[0][0] if others_ else math.nan
+            mg_ = (others_[0][1] - cb_) / max(cb_, 1e-300) if others_ else math.inf
+            return fb_, cb_, fn_, mg_
+
+        refine(min(costs, key=costs.get))
+        f_best, c_best, f_next, margin = best_and_margin()
+        if margin < WIDE_MARGIN and (cur - c_best) / s2 >= min_gain:
+            # an ambiguous term (a weak oscillation, fringes within 0.5 % of the cost): more
+            # spectral maxima around the peaks, every one refined, before the best is taken
+            more: list[float] = []
+            for k in lm[:3]:
+                near = lm[np.abs(grid[lm] - grid[k]) <= 0.15]
+                more.extend(float(grid[i]) for i in near[np.argsort(p[near])[::-1]][:WIDE_CAND])
+            for f in sorted(set(more)):
+                if f not in costs and all(abs(f - g) > fringe_hz_or(df) for g in found):
+                    costs[f] = cost_of(found + [f])
+            for f in [f for f in sorted(costs) if f in set(cand) | set(more)]:
+                refine(f)
+            f_best, c_best, f_next, margin = best_and_margin()
+        ranked = sorted(costs.items(), key=lambda kv: kv[1])
         gain = (cur - c_best) / s2
         for f, c in ranked:
             table.append({"term": len(found) + 1, "frequency_hz": f, "cost": c})
@@ -320,6 +345,8 @@ def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: flo
             msgs.append(f"pass-shared jitter: no further term (best {f_best:.4f} Hz would lower "
                         f"the cost by {gain:.1f} sigma0^2 only)")
             break
+        table.append({"term": len(found) + 1, "frequency_hz": float(f_best),
+                      "cost": float(c_best), "accepted": 1.0, "margin": float(margin)})
         found.append(float(f_best))
         msgs.append(f"pass-shared jitter term {len(found)}: {f_best:.4f} Hz, cost gain "
                     f"{gain:.0f} sigma0^2, margin over the next peak ({f_next:.4f} Hz) "
