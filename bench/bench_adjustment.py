@@ -306,6 +306,15 @@ def run() -> str:
             times.append(dt)
             mems.append(_rss_mb() - base if reset else float("nan"))
         rows.append((label, res, times, loads, max(mems)))
+    # a known platform: the frequencies the default found, given (one solve, no search)
+    freqs = {g: sorted({t["frequency_hz"] for t in ts}) for g, ts in rows[2][1].jitter.items()}
+    load = os.getloadavg()[0]
+    base = _status_mb()["VmRSS"]
+    reset = _reset_peak_rss()
+    res, dt = _adjust(sim, "egsm", max_iter=15, variance_components=False,
+                      jitter_frequencies=freqs)
+    rows.insert(3, ("egsm pass-shared, the searched frequencies given", res, [dt], [load],
+                    _rss_mb() - base if reset else float("nan")))
     out += [f"Paper scale: simulated ZY-3-like block, {len(sim.image_ids)} images, 40,000 tie "
             f"points, {sim.n_observations:,} observations (simulation {t_sim:.0f} s, not "
             "counted). Time = the whole `adjust_block` call; the paper's model is run "
@@ -337,8 +346,11 @@ def run() -> str:
             "), which keeps that deformation small. The pass-shared model gives the cameras of "
             "a pass one attitude perturbation in time, which removes it. Its time is dominated "
             "by the jitter-frequency search (`jitter_search`: "
-            f"{rows[2][1].timings.get('jitter_search', float('nan')):.0f} s); with given "
-            "frequencies it is one solve."]
+            f"{rows[2][1].timings.get('jitter_search', float('nan')):.0f} s; it found "
+            + ", ".join(f"{a['frequency_hz']:.4f} Hz {a['axis']}" for a in rows[2][1].jitter_axes
+                        if a["kept"])
+            + "; simulated: 0.6 Hz roll 1 px, 0.2 Hz pitch 0.3 px); with the frequencies given "
+            "(next row) it is one solve and the axis selection."]
     out.append("")
     lq = _lsq_same_problem(sim, max_nfev=6)
     out += ["Same EGSM problem (no outlier rejection) with `scipy.optimize.least_squares` "

@@ -253,6 +253,32 @@ def _local_maxima(p: np.ndarray) -> np.ndarray:
     return lm[np.argsort(p[lm])[::-1]]
 
 
+def _refine(cost_of: Any, found: list[float], costs: dict[float, float], f0: float,
+            h: float) -> None:
+    """Parabola through ``f0 +- h`` (a quarter fringe) into ``costs``: the spectrum's local
+    maxima can sit a few mHz off the cost's, and a cost fringe is only ~1 / (pass span) wide."""
+    c0 = costs[f0]
+    cm, cp = cost_of(found + [f0 - h]), cost_of(found + [f0 + h])
+    costs[f0 - h], costs[f0 + h] = cm, cp
+    den = cm - 2.0 * c0 + cp
+    if den > 0:
+        shift = 0.5 * h * (cm - cp) / den
+        if abs(shift) < h:
+            costs[f0 + shift] = cost_of(found + [f0 + shift])
+
+
+def _best_and_margin(costs: dict[float, float], half_fringe: float
+                     ) -> tuple[float, float, float, float]:
+    """(best frequency, its cost, the runner-up on another fringe (more than half a fringe
+    away), the relative cost margin between them)."""
+    ranked = sorted(costs.items(), key=lambda kv: kv[1])
+    f_best, c_best = ranked[0]
+    others = [kv for kv in ranked if abs(kv[0] - f_best) > half_fringe]
+    f_next = others[0][0] if others else math.nan
+    margin = (others[0][1] - c_best) / max(c_best, 1e-300) if others else math.inf
+    return f_best, c_best, f_next, margin
+
+
 def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: float,
                        sigma0: float, *, f_min: float = F_MIN, f_max: float = F_MAX,
                        max_terms: int = MAX_TERMS, min_gain: float = 30.0,
@@ -268,7 +294,12 @@ def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: flo
     below ``f_low`` (periods longer than an image), the best is refined by a parabola through
     its neighbours, and accepted when it lowers the cost by more than ``min_gain`` sigma0^2
     (the 6 sine/cosine coefficients of a term are worth ~6 sigma0^2 on noise alone). The
-    margin of the best peak over the runner-up (relative cost difference) is reported.
+    margin of the best peak over the runner-up (relative cost difference) is reported. A term
+    that would be accepted with a margin below :data:`WIDE_MARGIN` (a weak oscillation, e.g.
+    the demo block's 0.3 px pitch at 0.2 Hz) is ambiguous: :data:`WIDE_CAND` maxima around each
+    peak are scored and those within a tenth of that margin of the best are refined by their
+    parabolas (a spectral maximum can sit a few mHz off the cost's fringe, which is only
+    ~1 / (pass span) wide) before the best is taken.
 
     Returns (frequencies Hz, messages, scan table rows).
     """
@@ -301,29 +332,8 @@ def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: flo
         costs = {f: cost_of(found + [f]) for f in cand}
         h = 2.0 * df
 
-        def refine(f0: float) -> None:
-            """Parabola through f0 +- h (a quarter fringe): the spectrum's local maxima can
-            sit a few mHz off the cost's, and a cost fringe is only ~1 / (pass span) wide."""
-            c0 = costs[f0]
-            cm, cp = cost_of(found + [f0 - h]), cost_of(found + [f0 + h])
-            costs[f0 - h], costs[f0 + h] = cm, cp
-            den = cm - 2.0 * c0 + cp
-            if den > 0:
-                shift = 0.5 * h * (cm - cp) / den
-                if abs(shift) < h:
-                    costs[f0 + shift] = cost_of(found + [f0 + shift])
-
-        def best_and_margin() -> tuple[float, float, float, float]:
-            ranked_ = sorted(costs.items(), key=lambda kv: kv[1])
-            fb_, cb_ = ranked_[0]
-            # runner-up: the best candidate on another fringe (more than half a fringe away)
-            others_ = [kv for kv in ranked_ if abs(kv[0] - fb_) > fringe_hz_or(df)]
-            fn_ = others_[0][0] if others_ else math.nan
-            mg_ = (others_[0][1] - cb_) / max(cb_, 1e-300) if others_ else math.inf
-            return fb_, cb_, fn_, mg_
-
-        refine(min(costs, key=costs.get))
-        f_best, c_best, f_next, margin = best_and_margin()
+        _refine(cost_of, found, costs, min(costs, key=costs.get), h)
+        f_best, c_best, f_next, margin = _best_and_margin(costs, fringe_hz_or(df))
         if margin < WIDE_MARGIN and (cur - c_best) / s2 >= min_gain:
             # an ambiguous term (a weak oscillation, fringes within 0.5 % of the cost): more
             # spectral maxima around the peaks, every one refined, before the best is taken
@@ -334,9 +344,13 @@ def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: flo
             for f in sorted(set(more)):
                 if f not in costs and all(abs(f - g) > fringe_hz_or(df) for g in found):
                     costs[f] = cost_of(found + [f])
-            for f in [f for f in sorted(costs) if f in set(cand) | set(more)]:
-                refine(f)
-            f_best, c_best, f_next, margin = best_and_margin()
+            # (refined: the maxima within a tenth of the margin of the best, the others
+            # cannot catch up by moving a few mHz)
+            c_top = min(costs.values())
+            for f in [f for f in sorted(costs) if f in set(cand) | set(more)
+                      and costs[f] <= c_top * (1.0 + 0.1 * WIDE_MARGIN)]:
+                _refine(cost_of, found, costs, f, h)
+            f_best, c_best, f_next, margin = _best_and_margin(costs, fringe_hz_or(df))
         ranked = sorted(costs.items(), key=lambda kv: kv[1])
         gain = (cur - c_best) / s2
         for f, c in ranked:
@@ -345,8 +359,6 @@ def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: flo
             msgs.append(f"pass-shared jitter: no further term (best {f_best:.4f} Hz would lower "
                         f"the cost by {gain:.1f} sigma0^2 only)")
             break
-        table.append({"term": len(found) + 1, "frequency_hz": float(f_best),
-                      "cost": float(c_best), "accepted": 1.0, "margin": float(margin)})
         found.append(float(f_best))
         msgs.append(f"pass-shared jitter term {len(found)}: {f_best:.4f} Hz, cost gain "
                     f"{gain:.0f} sigma0^2, margin over the next peak ({f_next:.4f} Hz) "

@@ -50,6 +50,19 @@ def test_egsm_beats_rfm_affine(demo):
         assert egsm.check_stats[comp]["rmse"] < rfm.check_stats[comp]["rmse"], comp
     te, tr = truth_rms(sim, egsm.models), truth_rms(sim, rfm.models)
     assert te < 0.5 * tr, (te, tr)
+    # the searched terms: the 1 px roll at 0.6 Hz, and the weak 0.3 px pitch at 0.2 Hz on the
+    # fringe family of the 29.45 s between the views (0.2 + k / 29.45 s: the cost tells these
+    # apart by < 0.02 %); the weak one on pitch alone
+    kept: dict[float, set[str]] = {}
+    for a in egsm.jitter_axes:
+        if a["kept"]:
+            kept.setdefault(a["frequency_hz"], set()).add(a["axis"])
+    assert len(kept) == 2, egsm.messages
+    f1, f2 = sorted(kept, reverse=True)
+    assert abs(f1 - 0.6) < 0.004 and "roll" in kept[f1], kept
+    k = round((f2 - 0.2) * 29.45)
+    assert abs(f2 - (0.2 + k / 29.45)) < 0.004 and abs(k) <= 1, kept
+    assert kept[f2] == {"pitch"}, kept
     # the models' own ground error (noise-free check observations, same adjusted models up to
     # the check points, which do not enter the adjustment)
     freqs = {g: sorted({t["frequency_hz"] for t in terms}) for g, terms in egsm.jitter.items()}
