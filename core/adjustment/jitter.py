@@ -31,8 +31,9 @@ F_MIN, F_MAX, MAX_TERMS = 0.05, 5.0, 3
 #: Below this relative cost margin a term is ambiguous: WIDE_CAND spectral maxima per peak,
 #: each refined (:func:`search_frequencies`).
 WIDE_MARGIN, WIDE_CAND = 5e-3, 10
-#: Cost (sigma0^2) a (frequency, axis) term must be worth to stay (:func:`select_axes`).
-AXIS_MIN_GAIN = 15.0
+#: Tail probability of the chi2 test a (frequency, axis) term must pass to stay
+#: (:func:`select_axes`).
+AXIS_ALPHA = 1e-3
 
 
 #: WGS84 gravitational parameter (m^3/s^2): the Kepler rate of the common pass time axis.
@@ -195,15 +196,19 @@ def select_axes(cost_of: Any, spec: Any, sigma0: float, *, min_gain: float | Non
     smooth deformation of the pass that only they pin down). Each (frequency, axis) term is
     scored by the cost of the adjustment without it (``cost_of(spec)``: the predicted cost of
     one Gauss-Newton step from the current solution, like the frequency search); it is kept when
-    dropping it raises the cost by at least ``min_gain`` sigma0^2 (its 2 coefficients are worth
-    ~2 sigma0^2 on noise alone; chi2(2) exceeds 13.8 with probability 1e-3); every frequency
-    keeps at least its strongest axis (``min_gain`` None: :data:`AXIS_MIN_GAIN`). The same axes
-    for every pass (one platform).
+    dropping it raises the cost by at least ``min_gain`` sigma0^2. The same axes for every pass
+    (one platform), each pass with its own sine/cosine coefficients: a term has 2 per pass, worth
+    ~2 n_pass sigma0^2 on noise alone, so ``min_gain`` None is the chi2(2 n_pass) quantile of
+    tail probability :data:`AXIS_ALPHA` (1e-3: 18.5 for 2 passes, 51.2 for 12). Every frequency
+    keeps at least its strongest axis.
 
     Returns (spec with the dropped terms, messages, table rows {frequency_hz, axis, gain}).
     """
+    from scipy.stats import chi2
+
     names = ("roll", "pitch", "yaw")
-    min_gain = AXIS_MIN_GAIN if min_gain is None else float(min_gain)
+    if min_gain is None:
+        min_gain = float(chi2.isf(AXIS_ALPHA, 2 * max(len(spec.frequencies), 1)))
     s2 = max(sigma0, 1e-12) ** 2
     c_full = cost_of(spec)
     n_f = max((len(f) for f in spec.frequencies.values()), default=0)

@@ -50,7 +50,7 @@ def test_jitter_axes_selection_beats_every_axis(sim, monkeypatch):
     from egsm.core.adjustment import jitter as jt
 
     sel = adjust_block(sim, "egsm", dem=True, jitter_frequencies=[0.6, 0.2])
-    monkeypatch.setattr(jt, "AXIS_MIN_GAIN", -np.inf)
+    monkeypatch.setattr(jt, "AXIS_ALPHA", 1.0)  # every term passes
     every = adjust_block(sim, "egsm", dem=True, jitter_frequencies=[0.6, 0.2])
     assert all(a["kept"] for a in every.jitter_axes) and len(every.jitter_axes) == 6
     assert truth_rms(sim, sel.models) < 0.95 * truth_rms(sim, every.models)
