@@ -607,13 +607,22 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         vce = len(ids) >= 2
     tie = role == "tie"
 
+    # problems of one layout (orders, CCD nodes) differ only in the jitter block: made once,
+    # then copied with another jitter spec (EgsmProblem.with_jitter; the search builds many)
+    templates: dict[Any, EgsmProblem] = {}
+
     def build(jspec: JitterSpec | None) -> EgsmProblem:
-        p = EgsmProblem(models, blk.obs_image, blk.obs_sample, blk.obs_line, sensors,
-                        pos_order=po, att_order={i: max(ax[i]) for i in ids},
-                        ccd_nodes=ccd_nodes, sigmas=sig,
-                        jitter=jspec)
-        p.bind(obs_point)
-        p.set_weights(sigma_ref)
+        att = {i: max(ax[i]) for i in ids}
+        key = (tuple(po[i] for i in ids), tuple(att[i] for i in ids),
+               tuple((k, tuple(v)) for k, v in sorted(ccd_nodes.items())))
+        if key not in templates:
+            t0 = EgsmProblem(models, blk.obs_image, blk.obs_sample, blk.obs_line, sensors,
+                             pos_order=po, att_order=att, ccd_nodes=ccd_nodes, sigmas=sig)
+            t0.bind(obs_point)
+            t0.set_weights(sigma_ref)
+            templates.clear()  # (an earlier layout is not needed again)
+            templates[key] = t0
+        p = templates[key].with_jitter(jspec)
         # parameters held at zero (FixedParameters): attitude coefficients above an axis's own
         # order (per-axis orders), the additional parameters of sensors without them
         free = np.ones(p.n_par, bool)

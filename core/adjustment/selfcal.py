@@ -25,6 +25,7 @@ combination ``dX = -k dphi`` and leaves the observable one free; likewise ``dYs`
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from dataclasses import dataclass, field, replace
@@ -218,37 +219,73 @@ class EgsmProblem:
         for sname in self.sensor_names:
             self.off_ap[sname] = n
             n += len(self.cameras[sname].segments) * 2 * (self.ap_order + 1)
+        self.n_base = n  # the pass-shared jitter block comes last (see with_jitter)
+        self.sigma_ref = 1.0
+        for im in self.imgs.values():
+            self._precompute(im)
+        self._layout_jitter()
+        # eq. (9) rows for the reference points and weights they were made for; one dict shared
+        # by the with_jitter() copies (their rows are the same)
+        self._cons_cache: dict[str, Any] = {}
+
+    def _layout_jitter(self) -> None:
+        """Offsets, parameter count, per-image columns and caches of the jitter block."""
+        n = self.n_base
         self.off_jit: dict[str, int] = {}
         for key, freqs in self.jitter.frequencies.items():
             self.off_jit[key] = n
             n += len(freqs) * 2 * len(self.jitter.axes)
+        self.n_par = n
+        self.prior_w = np.full(n, self.sigma_ref ** 2)  # z ~ N(0, 1) scaled pseudo-obs
         for im in self.imgs.values():
             pk = im.model.pass_id
-            if pk in self.off_jit:
-                im.pass_key = pk
+            im.pass_key = pk if pk in self.off_jit else None
+            if im.pass_key is not None and im.M_body is None:
                 im.M_body = body_to_angles(im.model, im.model.line_center)
-        self.n_par = n
-        self.prior_w = np.ones(n)  # z ~ N(0, 1) scaled pseudo-observations
-        self.sigma_ref = 1.0
-        for im in self.imgs.values():
             sname = self.sensor_names[im.sensor]
-            cols = [np.arange(im.off_pos, im.off_pos + 3 * (im.pos_order + 1)),
-                    np.arange(im.off_att, im.off_att + 3 * (im.att_order + 1)),
-                    np.arange(self.off_ap[sname], self.off_ap[sname] + len(
-                        self.cameras[sname].segments) * 2 * (self.ap_order + 1))]
+            nap = self.ap_order + 1
+            base = [np.arange(im.off_pos, im.off_pos + 3 * (im.pos_order + 1)),
+                    np.arange(im.off_att, im.off_att + 3 * (im.att_order + 1))]
+            jit = []
+            c = im.cache
             if im.pass_key is not None:
                 k0 = self.off_jit[im.pass_key]
-                nj = len(self.jitter.frequencies[im.pass_key]) * 2 * len(self.jitter.axes)
-                cols.append(np.arange(k0, k0 + nj))
-            im.gidx = np.concatenate(cols)
-            self._precompute(im)
-        self._cons: list[tuple[np.ndarray, np.ndarray, float]] | None = None
+                jit = [np.arange(k0, k0 + len(self.jitter.frequencies[im.pass_key]) * 2
+                                 * len(self.jitter.axes))]
+                om = 2.0 * math.pi * np.asarray(self.jitter.frequencies[im.pass_key])[None, :]
+                w = om * c["t"][:, None]
+                c["sc"] = np.stack([np.sin(w), np.cos(w)], axis=2)  # (n, n_f, 2)
+                c["dsc"] = np.stack([np.cos(w), -np.sin(w)], axis=2) * (
+                    om * im.model.dt)[:, :, None]
+            a0 = self.off_ap[sname]
+            im.gidx = np.concatenate(base + [np.arange(
+                a0, a0 + len(self.cameras[sname].segments) * 2 * nap)] + jit)
+            # observation groups: one per CCD segment (its own additional parameters)
+            c["groups"] = [(rows, np.concatenate(base + [np.arange(
+                a0 + g * 2 * nap, a0 + (g + 1) * 2 * nap)] + jit)) for rows, g in c["seg_rows"]]
+
+    def with_jitter(self, jitter: JitterSpec | None) -> EgsmProblem:
+        """The same problem with another pass-shared jitter spec, without recomputing the
+        per-image geometry or the constraints (the jitter block is the last of the layout, so
+        every other offset and the eq. (9) rows stay valid); bound like ``self``."""
+        new = copy.copy(self)
+        new.jitter = jitter or JitterSpec()
+        models, sensors, kw = self._args
+        new._args = (models, sensors, {**kw, "jitter": new.jitter})
+        new.imgs = {}
+        for iid, im in self.imgs.items():
+            im2 = copy.copy(im)
+            im2.cache = {k: v for k, v in im.cache.items() if k not in ("sc", "dsc")}
+            new.imgs[iid] = im2
+        new._layout_jitter()
+        if hasattr(self, "_obs_point"):
+            new.bind(self._obs_point)
+        return new
 
     def set_weights(self, sigma_ref: float) -> None:
         """Weights of the pseudo-observations relative to image observations of sigma_ref px."""
         self.sigma_ref = float(sigma_ref)
         self.prior_w = np.full(self.n_par, self.sigma_ref ** 2)
-        self._cons = None
 
     # -- geometry --------------------------------------------------------------------------------
     def _precompute(self, im: _Img) -> None:
@@ -280,12 +317,8 @@ class EgsmProblem:
         c["dpc"] = m.position_offset(lp) - m.position_offset(lm)
         c["dTp"] = _chebvander_deriv(u, im.pos_order) / m.line_half
         c["dTa"] = _chebvander_deriv(u, im.att_order) / m.line_half
-        if im.pass_key is not None:
-            t = m.line_time(lines)
-            om = 2.0 * math.pi * np.asarray(self.jitter.frequencies[im.pass_key])[None, :]
-            w = om * t[:, None]
-            c["sc"] = np.stack([np.sin(w), np.cos(w)], axis=2)  # (n, n_f, 2)
-            c["dsc"] = np.stack([np.cos(w), -np.sin(w)], axis=2) * (om * m.dt)[:, :, None]
+        if m.has_time:
+            c["t"] = m.line_time(lines)
         seg = cam.segment_index(im.s)
         mids = np.array([sg.mid for sg in cam.segments])
         halfs = np.array([sg.half for sg in cam.segments])
@@ -300,25 +333,11 @@ class EgsmProblem:
         for k in range(1, nap):
             dV[:, k] = k * q ** (k - 1) / halfs[seg]
         nseg = len(cam.segments)
-        # observation groups: one per CCD segment (its own additional parameters)
-        sname = self.sensor_names[im.sensor]
-        npos, natt = 3 * (im.pos_order + 1), 3 * (im.att_order + 1)
-        base = [np.arange(im.off_pos, im.off_pos + npos), np.arange(im.off_att, im.off_att + natt)]
-        jit = []
-        if im.pass_key is not None:
-            k0 = self.off_jit[im.pass_key]
-            jit = [np.arange(k0, k0 + len(self.jitter.frequencies[im.pass_key]) * 2
-                             * len(self.jitter.axes))]
-        groups = []
         bounds = np.searchsorted(seg, np.arange(nseg + 1))
-        for g in range(nseg):
-            rows = slice(int(bounds[g]), int(bounds[g + 1]))
-            if bounds[g + 1] == bounds[g]:
-                continue
-            a0 = self.off_ap[sname] + g * 2 * nap
-            groups.append((rows, np.concatenate(base + [np.arange(a0, a0 + 2 * nap)] + jit)))
+        seg_rows = [(slice(int(bounds[g]), int(bounds[g + 1])), g) for g in range(nseg)
+                    if bounds[g + 1] > bounds[g]]
         c.update(seg=seg, q=q, dx0=dx0, dy0=dy0, ddx0=ex - fx, ddy0=ey - fy, V=V, dV=dV,
-                 halfs=halfs[seg], nseg=nseg, cam=cam, groups=groups)
+                 halfs=halfs[seg], nseg=nseg, cam=cam, seg_rows=seg_rows)
 
     def _jitter_coef(self, im: _Img, z: np.ndarray) -> np.ndarray:
         """(n_f, 2, n_axes) sine/cosine coefficients (rad) of the pass of ``im``."""
@@ -583,11 +602,13 @@ class EgsmProblem:
         coefficients are taken from the Jacobians so that any view geometry gets the right
         ratio.
         """
-        if self._cons is not None:
-            return self._cons
+        X = getattr(self, "_Xref", None)
+        cc = self._cons_cache
+        if cc and cc["X"] is X and cc["sigma_ref"] == self.sigma_ref:
+            self.coupling_k = cc["k"]
+            return cc["cons"]
         cons = []
         wc = (self.sigma_ref / float(self.sig["coupling_m"])) ** 2
-        X = getattr(self, "_Xref", None)
         self.coupling_k: dict[str, tuple[float, float]] = {}
         for iid, im in self.imgs.items():
             if X is None or im.obs.size == 0:
@@ -605,13 +626,12 @@ class EgsmProblem:
                     # dX - k dphi, in metres of the scaled unknowns
                     cons.append((np.array([ip, ia]), np.array([self.sp, -kk * self.sa]), wc))
             self.coupling_k[iid] = (ks[0], ks[1])
-        self._cons = cons
+        cc.update(X=X, sigma_ref=self.sigma_ref, cons=cons, k=self.coupling_k)
         return cons
 
     def set_reference_points(self, X: np.ndarray) -> None:
         """Points used to evaluate the coupling coefficients of eq. (9)."""
         self._Xref = X
-        self._cons = None
 
     # -- results -----------------------------------------------------------------------------------
     def adjusted_models(self, z: np.ndarray) -> dict[str, EgsmModel]:
