@@ -258,6 +258,16 @@ def _local_maxima(p: np.ndarray) -> np.ndarray:
     return lm[np.argsort(p[lm])[::-1]]
 
 
+def _peak_maxima(grid: np.ndarray, p: np.ndarray, lm: np.ndarray, n: int) -> list[float]:
+    """Frequencies of the ``n`` strongest spectral local maxima (``lm``, strongest first)
+    within +-0.15 Hz of each of the three strongest peaks."""
+    out: list[float] = []
+    for k in lm[:3]:
+        near = lm[np.abs(grid[lm] - grid[k]) <= 0.15]
+        out.extend(float(grid[i]) for i in near[np.argsort(p[near])[::-1]][:n])
+    return out
+
+
 def _refine(cost_of: Any, found: list[float], costs: dict[float, float], f0: float,
             h: float) -> None:
     """Parabola through ``f0 +- h`` (a quarter fringe) into ``costs``: the spectrum's local
@@ -327,32 +337,28 @@ def search_frequencies(cost_of: Any, spectrum_of: Any, span_s: float, cost0: flo
         # candidates: local maxima within +-0.15 Hz of the three strongest peaks, and a grid
         # of a third of a fringe below f_low (periods longer than an image: the per-image
         # offsets absorb most of such a term, its residual spectrum is no guide)
-        cand: list[float] = []
-        for k in lm[:3]:
-            near = lm[np.abs(grid[lm] - grid[k]) <= 0.15]
-            cand.extend(float(grid[i]) for i in near[np.argsort(p[near])[::-1]][:5])
+        cand = _peak_maxima(grid, p, lm, 5)
         if f_low is not None and fringe_hz is not None:
             cand.extend(np.arange(f_min, f_low, fringe_hz / 3.0).tolist())
         cand = sorted(c for c in set(cand) if all(abs(c - f) > fringe_hz_or(df) for f in found))
         costs = {f: cost_of(found + [f]) for f in cand}
         h = 2.0 * df
 
-        _refine(cost_of, found, costs, min(costs, key=costs.get), h)
+        first = min(costs, key=costs.get)
+        _refine(cost_of, found, costs, first, h)
         f_best, c_best, f_next, margin = _best_and_margin(costs, fringe_hz_or(df))
         if margin < WIDE_MARGIN and (cur - c_best) / s2 >= min_gain:
             # an ambiguous term (a weak oscillation, fringes within 0.5 % of the cost): more
             # spectral maxima around the peaks, every one refined, before the best is taken
-            more: list[float] = []
-            for k in lm[:3]:
-                near = lm[np.abs(grid[lm] - grid[k]) <= 0.15]
-                more.extend(float(grid[i]) for i in near[np.argsort(p[near])[::-1]][:WIDE_CAND])
+            more = _peak_maxima(grid, p, lm, WIDE_CAND)
             for f in sorted(set(more)):
                 if f not in costs and all(abs(f - g) > fringe_hz_or(df) for g in found):
                     costs[f] = cost_of(found + [f])
             # (refined: the maxima within a tenth of the margin of the best, the others
-            # cannot catch up by moving a few mHz)
+            # cannot catch up by moving a few mHz; the first best is refined already)
             c_top = min(costs.values())
-            for f in [f for f in sorted(costs) if f in set(cand) | set(more)
+            maxima = (set(cand) | set(more)) - {first}
+            for f in [f for f in sorted(costs) if f in maxima
                       and costs[f] <= c_top * (1.0 + 0.1 * WIDE_MARGIN)]:
                 _refine(cost_of, found, costs, f, h)
             f_best, c_best, f_next, margin = _best_and_margin(costs, fringe_hz_or(df))
