@@ -638,7 +638,7 @@ def _run_egsm(blk, sig, obs_point, obs_w, priors, hsrc, role, first, h0, sigma_r
         for g, terms in p.jitter.dropped.items():
             for j, a in terms:
                 for sc in (0, 1):
-                    free[p.off_jit[g] + p.jitter.term_index(g, j, sc, a)] = False
+                    free[p.off_jit[g] + p.jitter.term_index(j, sc, a)] = False
         p.free = free  # type: ignore[attr-defined]
         return p
 

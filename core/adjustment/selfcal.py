@@ -134,9 +134,9 @@ class JitterSpec:
                               (j, a) for j, a in terms if j < len(f)}
                            for g, f in self.frequencies.items()})
 
-    def term_index(self, key: str, j: int, sc: int, axis: int) -> int:
-        """Offset of a coefficient (frequency ``j``, sine 0 / cosine 1, body ``axis``) in the
-        pass block of ``key``."""
+    def term_index(self, j: int, sc: int, axis: int) -> int:
+        """Offset of a coefficient (frequency ``j``, sine 0 / cosine 1, body ``axis``) in a
+        pass's jitter block (the same layout for every pass)."""
         na = len(self.axes)
         return j * 2 * na + sc * na + self.axes.index(axis)
 
