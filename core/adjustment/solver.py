@@ -39,7 +39,10 @@ the tie points' (matched ties 0.05 px, hand-measured GCPs 0.3 px); they get thei
 (:func:`_suspicious_control`, reported in ``SolveResult.suspicious``). Rejected observations
 get weight 0 and may come back in a later round. At most ``max_reject_rounds`` rounds; the set
 is frozen after that, or as soon as a round changes it by at most max(2, 1e-4 n_obs)
-observations, and the adjustment converges on the frozen set.
+observations, and the adjustment converges on the frozen set. With ``huber_k`` the kept
+observations are also down-weighted in each round by Huber weights ``h = min(1, k / t)``,
+``t = sqrt(u_o / sigma^2)`` (control points excepted); sigma0 then divides out their known
+shrink of ``v^T P v`` under the model, ``E[h t^2] / E[t^2]`` with ``t^2 ~ chi2(d_o)``.
 
 A posteriori sigma0 (px): ``sqrt(v^T P v / r)`` over the image observations with ``r`` the sum
 of their redundancy numbers; pseudo-observations and point priors are left out of both (a weak
@@ -987,10 +990,10 @@ def solve(
         # Huber weights shrink v^T P v under the model by E[h t^2] / E[t^2] (t^2 ~ chi2(d)):
         # divide it out so that sigma0 stays the scale of the observations
         sel = active & (red_o > 0)
-        c = {d: _huber_shrink(huber_k, d) for d in np.unique(dof_o[sel])}
-        shrink = (float(np.sum(red_o[sel] * np.vectorize(c.get)(dof_o[sel])))
-                  / max(float(np.sum(red_o[sel])), 1e-12)) if np.any(sel) else 1.0
-        red *= shrink
+        if np.any(sel):
+            vals, inv = np.unique(dof_o[sel], return_inverse=True)  # a few distinct values
+            per = np.array([_huber_shrink(huber_k, float(d)) for d in vals])[inv]
+            red *= float(np.sum(red_o[sel] * per)) / max(float(np.sum(red_o[sel])), 1e-12)
     sigma0 = math.sqrt(vtpv / red)
     suspicious = _suspicious_control(r0, w, st["dE"], priors, has_prior, obs_point, red_o,
                                      dof_o, active, gcp_obs, sigma0 ** 2)
